@@ -1,0 +1,101 @@
+"""Ball following: the tilt/pan mappings, smoothing, stopping when lost, resuming when found."""
+
+from __future__ import annotations
+
+import pytest
+
+from darwind.behaviour.ball_follow import BallFollowConfig, BallFollower, FollowCommand
+from darwind.vision.observation import Detection, Observation, Status
+
+DT = 0.008
+BALL = Observation(0.0, Status.BALL, Detection((160.0, 120.0), 10.0, 0.0, 0.0, 300, 0.9))
+NO_BALL = Observation(0.0, Status.NO_BALL)
+LOST = Observation(0.0, Status.LOST, reason="camera unplugged")
+
+
+def run(follower: BallFollower, seconds: float, pan: float, tilt: float,
+        observation: Observation | None = BALL, every: int = 4) -> list[FollowCommand]:
+    """Step for some seconds, with an observation every `every` cycles and None in between."""
+    return [follower.step(observation if i % every == 0 else None, pan, tilt, DT)
+            for i in range(int(seconds / DT))]
+
+
+@pytest.mark.parametrize("tilt, compass", [(40.0, 12.0), (-20.0, 0.0), (10.0, 6.0), (60.0, 12.0), (-25.0, 0.0)])
+def test_compass_from_tilt(tilt: float, compass: float) -> None:
+    assert BallFollower().targets(0.0, tilt)[0] == pytest.approx(compass)
+
+
+@pytest.mark.parametrize("pan, turn", [(90.0, 15.0), (-90.0, -15.0), (45.0, 7.5), (0.0, 0.0), (120.0, 15.0)])
+def test_turn_from_pan_left_is_positive(pan: float, turn: float) -> None:
+    assert BallFollower().targets(pan, 10.0)[1] == pytest.approx(turn)
+
+
+def test_mapping_is_configurable() -> None:
+    cfg = BallFollowConfig(compass_horizon=8.0, tilt_horizon_deg=30.0, tilt_feet_deg=-10.0,
+                           turn_full=10.0, pan_full_deg=60.0, turn_max=5.0)
+    follower = BallFollower(cfg)
+    assert follower.targets(45.0, 10.0) == pytest.approx((4.0, 5.0))  # turn clamped from 7.5
+    assert follower.targets(-60.0, 30.0) == pytest.approx((8.0, -5.0))  # clamped from -10
+
+
+def test_no_walking_before_the_first_sighting() -> None:
+    follower = BallFollower()
+    for command in run(follower, 1.0, 30.0, 30.0, NO_BALL):
+        assert command == FollowCommand(0.0, 0.0, False, False)
+
+
+def test_amplitudes_are_smoothed_and_rate_limited_towards_the_targets() -> None:
+    cfg = BallFollowConfig()
+    follower = BallFollower(cfg)
+    trace = run(follower, 4.0, 45.0, 40.0)
+    assert all(c.walk and c.following for c in trace)
+    compass = [c.a_compass for c in trace]
+    turn = [c.a_turn for c in trace]
+    assert compass[-1] == pytest.approx(12.0, abs=0.05) and turn[-1] == pytest.approx(7.5, abs=0.05)
+    assert all(b >= a for a, b in zip(compass, compass[1:]))  # no overshoot, monotone
+    assert max(b - a for a, b in zip(compass, compass[1:])) <= cfg.compass_rate_per_s * DT + 1e-9
+    assert max(b - a for a, b in zip(turn, turn[1:])) <= cfg.turn_rate_per_s * DT + 1e-9
+    assert compass[int(0.5 / DT)] < 6.0  # it takes time: not a jump
+
+
+def test_stops_after_n_lost_frames_and_resumes_when_found() -> None:
+    cfg = BallFollowConfig(lost_frames=10)
+    follower = BallFollower(cfg)
+    run(follower, 3.0, -30.0, 30.0)
+    for _ in range(10):  # up to N frames missing: keep following
+        command = follower.step(NO_BALL, -30.0, 30.0, DT)
+        assert command.following and command.a_compass > 9.0
+    command = follower.step(NO_BALL, -30.0, 30.0, DT)
+    assert not command.following and command.walk  # ramping down
+    trace = run(follower, 1.0, -30.0, 30.0, NO_BALL)
+    stopped_at = next(i for i, c in enumerate(trace) if not c.walk)
+    assert stopped_at * DT <= 12.0 / cfg.stop_rate_per_s + DT  # linear ramp reaches 0 exactly
+    assert trace[-1] == FollowCommand(0.0, 0.0, False, False)
+    resumed = follower.step(BALL, -30.0, 30.0, DT)
+    assert resumed.following and resumed.walk and resumed.a_turn < 0.0  # ball to the right
+
+
+def test_camera_lost_stops_at_once_without_counting_frames() -> None:
+    follower = BallFollower(BallFollowConfig(lost_frames=10))
+    run(follower, 2.0, 0.0, 40.0)
+    command = follower.step(LOST, 0.0, 40.0, DT)
+    assert not command.following
+    assert run(follower, 1.0, 0.0, 40.0, None)[-1].walk is False
+
+
+def test_silent_vision_stops_following() -> None:
+    follower = BallFollower(BallFollowConfig(max_silence_s=0.5))
+    run(follower, 2.0, 0.0, 40.0)
+    trace = run(follower, 0.4, 0.0, 40.0, None)
+    assert trace[-1].following
+    trace = run(follower, 0.2, 0.0, 40.0, None)
+    assert not trace[-1].following
+
+
+def test_bad_config_names_the_key() -> None:
+    with pytest.raises(ValueError, match="tilt_horizon_deg and tilt_feet_deg"):
+        BallFollowConfig(tilt_horizon_deg=0.0, tilt_feet_deg=0.0)
+    with pytest.raises(ValueError, match="ball_follow.stop_rate_per_s"):
+        BallFollowConfig(stop_rate_per_s=0.0)
+    with pytest.raises(ValueError, match="ball_follow.lost_frames"):
+        BallFollowConfig(lost_frames=-1)
