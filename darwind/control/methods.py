@@ -1,0 +1,184 @@
+"""The command socket's methods, as data: names, params, documentation, examples.
+
+The facts a method's params are checked against belong to other parts of the daemon — the CPG's
+parameter table (names and ranges of ω, the amplitudes and offsets), the head's joint limits, the
+phase-regulation mechanisms, the gait presets, the postures, the telemetry record's fields — so
+``method_table`` takes them as a ``Tables`` record instead of repeating them here. The daemon
+fills ``Tables`` from those owners and binds its handlers with ``build_methods``; ``darwinctl``
+uses ``CLIENT_TABLES``, which knows the names the protocol fixes but none of the ranges (the
+daemon checks those, and its error message gives the range).
+
+``telemetry.subscribe`` and ``telemetry.unsubscribe`` are served by the socket server itself
+(``SERVER_METHODS``): a subscription belongs to a connection. The daemon supplies the rest.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Mapping, Sequence
+
+from darwind.control.jsonrpc import Example, Handler, Method, Param
+
+PROTOCOL_VERSION = "1.0"
+
+MODES = ("idle", "walk", "ball_follow", "head_manual")
+WALK_COMMAND = ("compass", "turn", "omega")  # walk.set params the protocol names itself
+HEAD_JOINTS = ("pan", "tilt")
+SERVER_METHODS = ("telemetry.subscribe", "telemetry.unsubscribe")
+# Methods whose params the daemon's tables extend beyond what CLIENT_TABLES knows (darwinctl
+# passes those as --set NAME=VALUE), with an example for its help.
+EXTENSIBLE = {"walk.set": "A_hip=20", "regulation.set": "tau_adv=0.5"}
+# Telemetry fields `darwinctl watch` shows; the daemon's record must have them: mode (a name),
+# phase [left, right] (rad), compass and turn (deg, the walk command), load [left, right] (N),
+# lateness_us (the cycle's wake-up lateness), faults (a list of names).
+WATCH_FIELDS = ("mode", "phase", "compass", "turn", "load", "lateness_us", "faults")
+TELEMETRY_MAX_RATE = 50.0  # Hz: enough for a person or a plot; the recorder reads every cycle
+                           # from the ring buffer, not through the socket
+
+# darwinctl's words for each method the daemon serves.
+COMMANDS: dict[str, str] = {
+    "status": "status",
+    "walk.start": "walk start",
+    "walk.stop": "walk stop",
+    "walk.set": "walk",
+    "gait.preset": "preset",
+    "mode.set": "mode",
+    "head.set": "head",
+    "torque.set": "torque",
+    "posture.set": "posture",
+    "regulation.set": "regulation",
+    "calibration.reload": "calibration reload",
+    "estop": "estop",
+}
+
+
+@dataclass(frozen=True)
+class Tables:
+    """The daemon's facts that method params are validated against (None: any string)."""
+
+    walk: Sequence[Param]
+    head: Sequence[Param]
+    regulation: Sequence[Param] = ()
+    mechanisms: Sequence[str] | None = None
+    presets: Sequence[str] | None = None
+    postures: Sequence[str] | None = None
+    telemetry_fields: Sequence[str] | None = None
+
+
+CLIENT_TABLES = Tables(
+    walk=(Param("compass", doc="step amplitude A_compass (forward speed)", unit="deg"),
+          Param("turn", doc="turning amplitude A_turn, + turns left", unit="deg"),
+          Param("omega", doc="step frequency ω", unit="rad/s")),
+    head=(Param("pan", doc="head pan, + looks left", unit="deg"),
+          Param("tilt", doc="head tilt, + looks up", unit="deg")),
+)
+
+
+def _optional(params: Sequence[Param]) -> tuple[Param, ...]:
+    """Params as a 'set what you name' method takes them: none required, no defaults."""
+    return tuple(dataclasses.replace(p, required=False, default=None) for p in params)
+
+
+def _require(what: str, params: Sequence[Param], names: Sequence[str]) -> None:
+    missing = [n for n in names if n not in {p.name for p in params}]
+    if missing:
+        raise ValueError(f"Tables.{what} lacks {', '.join(missing)}, which the protocol names")
+
+
+def method_table(tables: Tables) -> tuple[Method, ...]:
+    """Every method of the protocol, without handlers, validated against the given tables."""
+    _require("walk", tables.walk, WALK_COMMAND)
+    _require("head", tables.head, HEAD_JOINTS)
+    fields = tables.telemetry_fields
+    if fields is not None and not set(WATCH_FIELDS) <= set(fields):
+        raise ValueError("Tables.telemetry_fields lacks "
+                         f"{', '.join(f for f in WATCH_FIELDS if f not in fields)}, "
+                         "which darwinctl watch shows")
+    walk_now = {"compass": 8.0, "turn": 0.0, "omega": 5.236}
+    return (
+        Method("status", doc="The daemon's state: mode, walking, torque, posture, faults, loop "
+               "timing, connected clients.",
+               example=Example({}, {"version": "0.1.0", "mode": "walk", "walking": True,
+                                    "torque": True, "faults": [],
+                                    "loop": {"cycles": 12000, "lateness_p99_ms": 0.21,
+                                             "overruns": 0}, "clients": 1})),
+        Method("walk.start", doc="Start walking with the walk parameters in force "
+               "(mode becomes walk).", example=Example({}, {"walking": True})),
+        Method("walk.stop", doc="Stop walking: finish the step and stand in the offset posture.",
+               example=Example({}, {"walking": False})),
+        Method("walk.set", _optional(tables.walk),
+               doc="Set walk parameters by name — compass, turn, ω and any CPG amplitude or "
+               "offset — each checked against its range; they take effect at the next cycle. "
+               "Answers the walk parameters in force.",
+               example=Example({"compass": 8, "turn": 0}, walk_now)),
+        Method("gait.preset", (Param("name", str, choices=tables.presets, required=True,
+                                     doc="a parameter set of the seed paper"),),
+               doc="Load a gait preset (the seed's Tables 1-3). Answers the walk parameters "
+               "in force.",
+               example=Example({"name": "table2"}, {"compass": 9.0, "turn": 0.0,
+                                                    "omega": 5.236})),
+        Method("mode.set", (Param("mode", str, choices=MODES, required=True,
+                                  doc="what the robot does"),),
+               doc="Switch behaviour: idle (stand), walk (walk.set commands), ball_follow "
+               "(head tracks the ball, walk follows the head), head_manual (head.set commands).",
+               example=Example({"mode": "ball_follow"}, {"mode": "ball_follow",
+                                                         "previous": "idle"})),
+        Method("head.set", _optional(tables.head),
+               doc="Point the head (in head_manual mode); angles beyond the joint limits are "
+               "refused, not clamped.",
+               example=Example({"pan": 10, "tilt": -5}, {"pan": 10.0, "tilt": -5.0})),
+        Method("torque.set", (Param("enabled", bool, required=True,
+                                    doc="true: servos hold their goal; false: limp"),),
+               doc="Switch the servos' torque on or off (off stops walking first).",
+               example=Example({"enabled": True}, {"torque": True})),
+        Method("posture.set", (Param("name", str, choices=tables.postures, required=True,
+                                     doc="a named posture of the robot"),),
+               doc="Move to a named posture (stops walking first).",
+               example=Example({"name": "crouch"}, {"posture": "crouch"})),
+        Method("regulation.set",
+               (Param("enabled", bool, required=True, doc="switch the mechanism on or off"),
+                Param("mechanism", str, choices=tables.mechanisms,
+                      doc="which phase-regulation mechanism; omitted: all")) +
+               _optional(tables.regulation),
+               doc="Phase regulation from the foot sensors: switch a mechanism on or off and "
+               "set its parameters.",
+               example=Example({"enabled": False, "mechanism": "delay_liftoff"},
+                               {"advance_touchdown": True, "delay_touchdown": True,
+                                "advance_liftoff": True, "delay_liftoff": False})),
+        Method("calibration.reload", doc="Re-read the calibration files; applied at the next "
+               "cycle if valid, otherwise refused with the key, value and range at fault.",
+               example=Example({}, {"file": "/etc/darwind/calibration.yaml"})),
+        Method("telemetry.subscribe",
+               (Param("fields", list, choices=fields,
+                      doc="telemetry fields to send; omitted: all"),
+                Param("rate", float, min=0.1, max=TELEMETRY_MAX_RATE, default=10.0, unit="Hz",
+                      doc="notifications per second")),
+               doc="Receive `telemetry` notifications on this connection, "
+               '{"subscription": N, "record": {field: value}}, at the given rate.',
+               example=Example({"fields": ["mode", "lateness_us"], "rate": 5},
+                               {"subscription": 1, "fields": ["mode", "lateness_us"],
+                                "rate": 5.0})),
+        Method("telemetry.unsubscribe",
+               (Param("subscription", int, min=1,
+                      doc="the id telemetry.subscribe answered; omitted: all of this "
+                      "connection's"),),
+               doc="Stop telemetry notifications.",
+               example=Example({"subscription": 1}, {"unsubscribed": [1]})),
+        Method("estop", doc="Emergency stop: the configured safe state (crouch or torque off) "
+               "at the next cycle, whatever the mode.",
+               example=Example({}, {"safe_state": "crouch"})),
+    )
+
+
+def build_methods(tables: Tables, handlers: Mapping[str, Handler]) -> tuple[Method, ...]:
+    """The method table with the daemon's handlers bound (all but SERVER_METHODS, exactly)."""
+    methods = method_table(tables)
+    needed = {m.name for m in methods} - set(SERVER_METHODS)
+    missing = sorted(needed - set(handlers))
+    extra = sorted(set(handlers) - needed)
+    if missing or extra:
+        raise ValueError(f"handlers: missing {missing or 'none'}, not daemon methods "
+                         f"{extra or 'none'}")
+    return tuple(dataclasses.replace(m, handler=handlers[m.name]) if m.name in needed else m
+                 for m in methods)

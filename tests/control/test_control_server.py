@@ -1,0 +1,569 @@
+"""The command server against real clients on a real Unix socket: every bad request, every limit."""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import socket
+import stat
+import time
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import darwind
+from control_helpers import PEER_GROUP, STATUS, TABLES, Raw, as_nobody, needs_root, wait_for
+from darwind.control import jsonrpc
+from darwind.control.methods import PROTOCOL_VERSION, build_methods, method_table
+from darwind.control.server import ControlServer, ServerConfig, ServerError, socket_path
+
+
+def req(method: str, params: object = None, ident: object = 1) -> bytes:
+    message: dict = {"jsonrpc": "2.0", "method": method, "id": ident}
+    if params is not None:
+        message["params"] = params
+    return json.dumps(message).encode()
+
+
+def test_hello_names_the_daemon_and_protocol_versions(client):
+    assert client.hello == {"jsonrpc": "2.0", "method": "hello",
+                            "params": {"daemon": "darwind", "version": darwind.__version__,
+                                       "protocol": PROTOCOL_VERSION}}
+
+
+def test_status_is_answered(client):
+    assert client.call("status") == {"jsonrpc": "2.0", "result": STATUS, "id": 1}
+
+
+BAD_REQUESTS = [
+    # (line, code, words the message must contain)
+    (b"walk please", -32700, ["not JSON"]),
+    (b"\xff\xfe\x00\x81binary\x00garbage", -32700, ["not UTF-8", "0xff"]),
+    (req("walk.set", {"compass": 1}).replace(b"1}", b"NaN}"), -32700, ["NaN is not JSON"]),
+    (b"[" * 30000 + b"]" * 30000, -32700, ["nested too deeply"]),
+    (b'"status"', -32600, ["must be a JSON object", '"status"']),
+    (b"42", -32600, ["must be a JSON object"]),
+    (b'{"jsonrpc": "1.0", "method": "status", "id": 1}', -32600, ['"jsonrpc" must be "2.0"']),
+    (b'{"jsonrpc": "2.0", "method": "status", "id": true}', -32600, ["id true"]),
+    (b'{"jsonrpc": "2.0", "method": "status", "id": {"n": 1}}', -32600, ["must be a string, an "
+                                                                         "integer or null"]),
+    (b'{"jsonrpc": "2.0", "method": 7, "id": 1}', -32600, ['"method" must be a string']),
+    (b'{"jsonrpc": "2.0", "method": "status", "param": {}, "id": 1}', -32600,
+     ["unknown member 'param'", "did you mean 'params'"]),
+    (b'{"jsonrpc": "2.0", "method": "status", "params": "all", "id": 1}', -32600,
+     ['"params" must be an object']),
+    (b"[]", -32600, ["empty batch"]),
+    (json.dumps([{"jsonrpc": "2.0", "method": "status", "id": i} for i in range(40)]).encode(),
+     -32600, ["batch of 40", "limit is 32"]),
+    (req("walk.strat"), -32601, ["'walk.strat' not found", "did you mean 'walk.start'"]),
+    (req("mode.set", {}), -32602, ["mode.set", "missing required param 'mode'",
+                                   "one of idle, walk, ball_follow, head_manual"]),
+    (req("walk.set", {"compass": "fast"}), -32602, ["compass", '"fast"', "is not a number"]),
+    (req("walk.set", {"compass": True}), -32602, ["is not a number"]),
+    (req("torque.set", {"enabled": "on"}), -32602, ["enabled", "is not a boolean"]),
+    (req("telemetry.unsubscribe", {"subscription": 1.5}), -32602, ["is not an integer"]),
+    (req("walk.set", {"compas": 5}), -32602, ["unknown param 'compas'", "did you mean 'compass'",
+                                              "compass, turn, omega, A_hip, O_kPitch"]),
+    (req("walk.set", [8, 0]), -32602, ["named params", "not a list"]),
+    (req("walk.set", {"compass": 20}), -32602, ["compass = 20 is out of range",
+                                                "number from 0 to 13.7 deg"]),
+    (req("walk.set", {"compass": -0.5}), -32602, ["compass = -0.5", "0 to 13.7 deg"]),
+    (req("head.set", {"tilt": -40}), -32602, ["tilt = -40 is out of range", "-25 to 40 deg"]),
+    (b'{"jsonrpc":"2.0","method":"walk.set","params":{"turn":1e999},"id":1}', -32602,
+     ["not a finite number"]),
+    (req("mode.set", {"mode": "dance"}), -32602, ['mode = "dance"', "one of idle, walk"]),
+    (req("gait.preset", {"name": "tabel2"}), -32602, ["did you mean 'table2'"]),
+]
+
+
+@pytest.mark.parametrize("line,code,words", BAD_REQUESTS,
+                         ids=[f"{c}:{w[0]}" for _, c, w in BAD_REQUESTS])
+def test_a_bad_request_gets_the_right_error_and_the_connection_goes_on(client, loop, line, code,
+                                                                       words):
+    reply = client.line(line)
+    assert reply["jsonrpc"] == "2.0" and "result" not in reply
+    assert reply["error"]["code"] == code, reply
+    for word in words:
+        assert word in reply["error"]["message"], reply["error"]["message"]
+    assert client.call("status")["result"] == STATUS  # still served
+    assert loop.applied == []  # nothing bad reached the loop
+
+
+def test_an_out_of_range_error_carries_the_range_as_data(client):
+    error = client.line(req("walk.set", {"compass": 20}))["error"]
+    assert error["data"] == {"param": "compass", "value": 20, "expected": "number from 0 to "
+                             "13.7 deg", "min": 0, "max": 13.7}
+
+
+def test_an_invalid_request_echoes_a_valid_id(client):
+    reply = client.line(b'{"jsonrpc": "2.0", "method": "walk.strat", "id": "abc"}')
+    assert reply["id"] == "abc" and reply["error"]["code"] == -32601
+
+
+def test_a_command_reaches_the_loop_and_answers_with_its_result(client, loop):
+    reply = client.call("walk.set", {"compass": 8, "turn": -2.5})
+    assert reply["result"] == {"applied": "walk.set", "compass": 8.0, "turn": -2.5}
+    assert loop.applied == [("walk.set", {"compass": 8.0, "turn": -2.5})]
+
+
+def test_the_loop_refusing_a_command_is_an_error_with_its_reason(client):
+    error = client.call("posture.set", {"name": "stand"})["error"]
+    assert error["code"] == jsonrpc.COMMAND_FAILED
+    assert error["message"] == "posture.set: cannot stand up while walking; walk.stop first"
+
+
+def test_a_batch_gets_an_array_in_order_without_the_notifications(client, loop):
+    batch = [{"jsonrpc": "2.0", "method": "status", "id": 1},
+             {"jsonrpc": "2.0", "method": "walk.set", "params": {"compass": 30}, "id": 2},
+             {"jsonrpc": "2.0", "method": "walk.stop"},
+             {"jsonrpc": "2.0", "method": "no.such"},
+             7,
+             {"jsonrpc": "2.0", "method": "walk.set", "params": {"omega": 5}, "id": 3}]
+    replies = client.line(json.dumps(batch).encode())
+    assert [r["id"] for r in replies] == [1, 2, None, 3]
+    assert replies[0]["result"] == STATUS
+    assert replies[1]["error"]["code"] == -32602
+    assert replies[2]["error"]["code"] == -32600
+    assert replies[3]["result"] == {"applied": "walk.set", "omega": 5.0}
+    assert ("walk.stop", {}) in loop.applied
+
+
+def test_a_notification_gets_no_reply_but_is_applied(client, loop):
+    client.send(b'{"jsonrpc": "2.0", "method": "estop"}\n')
+    client.send(b'{"jsonrpc": "2.0", "method": "no.such.method"}\n')  # no reply either
+    assert client.call("status")["id"] == 1  # the next line is the status reply
+    assert wait_for(lambda: ("estop", {}) in loop.applied)
+
+
+def test_blank_lines_are_ignored(client):
+    client.send(b"\n\r\n   \n")
+    assert client.call("status")["result"] == STATUS
+
+
+def test_half_a_line_then_hanging_up_executes_nothing(server, loop, caplog):
+    caplog.set_level(logging.DEBUG, "darwind.control")
+    half = Raw(server.config.path)
+    half.send(req("estop")[:-5])
+    half.close()
+    other = Raw(server.config.path)
+    assert other.call("status")["result"] == STATUS
+    assert wait_for(lambda: server.stats.clients == 1)
+    time.sleep(0.05)  # several loop cycles: an executed estop would show by now
+    assert loop.applied == []
+    assert "hung up inside a line" in caplog.text
+    other.close()
+
+
+def test_a_line_over_the_cap_is_refused_and_the_next_one_served(client):
+    client.send(b'{"jsonrpc": "2.0", "method": "status", "params": {"x": "')
+    for _ in range(5):
+        client.send(b"y" * 20000)  # 100 kB without a newline
+    client.send(b'"}, "id": 9}\n')
+    error = client.read()["error"]
+    assert error["code"] == -32600 and "line longer than 65536 bytes" in error["message"]
+    assert client.call("status")["result"] == STATUS
+
+
+def test_an_over_long_line_that_arrives_whole_is_refused_too(client):
+    reply = client.line(req("walk.set", {"x": "y" * 70000}))
+    assert reply["error"]["code"] == -32600 and "65536" in reply["error"]["message"]
+    assert client.call("status")["result"] == STATUS
+
+
+def test_a_flood_hits_the_rate_limit_and_another_client_is_still_answered_promptly(make_server):
+    server = make_server(rate=20.0, burst=32)
+    flood = Raw(server.config.path)
+    flood.send(b"".join(req("status", ident=i) + b"\n" for i in range(1, 301)))
+    other = Raw(server.config.path)
+    started = time.monotonic()
+    assert other.call("status")["result"] == STATUS
+    assert time.monotonic() - started < 0.2
+    replies = [flood.read() for _ in range(33)]
+    assert [r["id"] for r in replies[:32]] == list(range(1, 33))
+    assert all("result" in r for r in replies[:32])
+    error = replies[32]["error"]
+    assert replies[32]["id"] == 33 and error["code"] == jsonrpc.RATE_LIMITED
+    assert "rate limit: at most 20 requests/s" in error["message"]
+    assert "not executed" in error["message"]
+    flood.close()
+    other.close()
+
+
+def test_the_rate_limit_refills(make_server):
+    server = make_server(rate=50.0, burst=32)
+    c = Raw(server.config.path)
+    c.send(b"".join(req("status", ident=i) + b"\n" for i in range(33)))
+    replies = [c.read() for _ in range(33)]
+    assert replies[-1]["error"]["code"] == jsonrpc.RATE_LIMITED
+    time.sleep(0.1)  # five tokens' worth
+    assert c.call("status")["result"] == STATUS
+    c.close()
+
+
+def test_too_many_clients_are_refused_with_a_reason(make_server):
+    server = make_server(max_clients=2)
+    first, second = Raw(server.config.path), Raw(server.config.path)
+    third = Raw(server.config.path, hello=False)
+    refusal = third.read()
+    assert refusal["error"]["code"] == jsonrpc.TOO_MANY_CLIENTS
+    assert "at most 2" in refusal["error"]["message"]
+    assert third.read() is None  # and hung up
+    first.close()
+    assert wait_for(lambda: server.stats.clients == 1)
+    fourth = Raw(server.config.path)
+    assert fourth.hello["method"] == "hello"
+    for c in (second, third, fourth):
+        c.close()
+
+
+def test_a_subscriber_that_never_reads_is_dropped_while_others_are_answered(make_server, caplog):
+    big = {"mode": "walk" + "x" * 32000}
+    server = make_server(telemetry=lambda: big, max_output=64 * 1024)
+    lazy = Raw(server.config.path)
+    assert lazy.call("telemetry.subscribe", {"fields": ["mode"], "rate": 50})["result"]
+    # lazy reads nothing more; a busy client keeps being answered meanwhile
+    busy = Raw(server.config.path)
+    worst = 0.0
+    deadline = time.monotonic() + 10
+    while server.stats.dropped == 0 and time.monotonic() < deadline:
+        started = time.monotonic()
+        assert busy.call("status")["result"] == STATUS
+        worst = max(worst, time.monotonic() - started)
+        time.sleep(0.03)  # under the rate limit
+    assert server.stats.dropped == 1
+    assert worst < 0.1
+    assert "not reading" in caplog.text
+    assert server.stats.clients == 1
+    lazy.close()
+    busy.close()
+
+
+def test_a_stalled_loop_times_out_one_command_without_delaying_anyone(make_server, loop):
+    server = make_server(reply_timeout=0.5)
+    loop.running.clear()
+    waiting, other = Raw(server.config.path), Raw(server.config.path)
+    waiting.send(req("walk.start") + b"\n")
+    started = time.monotonic()
+    for _ in range(5):
+        assert other.call("status")["result"] == STATUS
+    assert time.monotonic() - started < 0.2
+    error = waiting.read()["error"]
+    assert time.monotonic() - started >= 0.45
+    assert error["code"] == jsonrpc.TIMEOUT
+    assert "did not apply it within 0.5 s" in error["message"]
+    waiting.close()
+    other.close()
+
+
+def test_replies_keep_request_order_behind_a_waiting_command(client, loop):
+    loop.running.clear()
+    client.send(req("walk.start", ident=1) + b"\n" + req("status", ident=2) + b"\n")
+    time.sleep(0.05)
+    loop.running.set()
+    assert [client.read()["id"], client.read()["id"]] == [1, 2]
+
+
+def test_a_full_inbox_answers_busy(client, loop):
+    loop.running.clear()
+    for _ in range(8):  # fills the fake loop's inbox (capacity 8)
+        client.send(b'{"jsonrpc": "2.0", "method": "walk.stop"}\n')
+    error = client.call("walk.start")["error"]
+    assert error["code"] == jsonrpc.BUSY and "inbox holds 8 commands" in error["message"]
+
+
+def test_a_failing_handler_is_an_internal_error_and_the_server_goes_on(make_server, loop, caplog):
+    handlers = loop.handlers()
+    handlers["calibration.reload"] = lambda params: {}["calibration"]
+    server = make_server(handlers=handlers)
+    c = Raw(server.config.path)
+    error = c.call("calibration.reload")["error"]
+    assert error["code"] == jsonrpc.INTERNAL_ERROR
+    assert "calibration.reload: internal error (KeyError" in error["message"]
+    assert "handler of calibration.reload failed" in caplog.text
+    assert c.call("status")["result"] == STATUS
+    c.close()
+
+
+# -- telemetry --------------------------------------------------------------------------------
+
+def test_each_subscriber_gets_its_fields_at_its_rate(server):
+    slow, fast = Raw(server.config.path), Raw(server.config.path)
+    a = slow.call("telemetry.subscribe", {"fields": ["mode", "lateness_us"], "rate": 5})["result"]
+    b = fast.call("telemetry.subscribe", {"rate": 25})["result"]
+    assert a == {"subscription": 1, "fields": ["mode", "lateness_us"], "rate": 5.0}
+    assert b["subscription"] == 2 and b["fields"] == list(TABLES.telemetry_fields)
+    time.sleep(1.0)
+    slow_got, fast_got = slow.drain(0.02), fast.drain(0.02)
+    assert 5 <= len(slow_got) <= 7  # the first at once, then every 0.2 s
+    assert 23 <= len(fast_got) <= 29
+    assert all(n["params"]["subscription"] == 1 and
+               n["params"]["record"] == {"mode": "walk", "lateness_us": 120.0} for n in slow_got)
+    records = [n["params"]["record"] for n in fast_got]
+    assert set(records[0]) == set(TABLES.telemetry_fields)
+    cycles = [r["cycle"] for r in records]
+    assert cycles == sorted(cycles) and len(set(cycles)) == len(cycles)  # fresh each time
+    slow.close()
+    fast.close()
+
+
+def test_unsubscribe_stops_the_notifications(client):
+    client.call("telemetry.subscribe", {"rate": 50})
+    assert client.call("telemetry.unsubscribe", {"subscription": 1})["result"] == \
+        {"unsubscribed": [1]}
+    client.notes.clear()  # those were sent before the unsubscribe
+    assert client.drain(0.3) == []
+    error = client.call("telemetry.unsubscribe", {"subscription": 9})["error"]
+    assert error["code"] == -32602 and "no subscription 9 on this connection" in error["message"]
+
+
+def test_unsubscribe_without_an_id_ends_all_of_the_connections(client):
+    client.call("telemetry.subscribe", {"rate": 1})
+    client.call("telemetry.subscribe", {"rate": 1})
+    assert client.call("telemetry.unsubscribe")["result"] == {"unsubscribed": [1, 2]}
+
+
+def test_subscribing_to_an_unknown_field_lists_the_known_ones(client):
+    error = client.call("telemetry.subscribe", {"fields": ["mode", "speed"]})["error"]
+    assert error["code"] == -32602
+    assert "unknown item 'speed'" in error["message"]
+    assert "one or more of mode, phase, compass" in error["message"]
+
+
+def test_a_subscription_rate_out_of_range_is_refused(client):
+    error = client.call("telemetry.subscribe", {"rate": 500})["error"]
+    assert "rate = 500 is out of range" in error["message"]
+    assert "from 0.1 to 50 Hz" in error["message"]
+
+
+def test_subscriptions_per_client_are_capped(make_server):
+    server = make_server(max_subscriptions=2)
+    c = Raw(server.config.path)
+    for _ in range(2):
+        assert "result" in c.call("telemetry.subscribe", {"rate": 0.1})
+    assert "at most 2 subscriptions" in c.call("telemetry.subscribe")["error"]["message"]
+    c.close()
+
+
+def test_without_a_telemetry_source_subscribing_says_so(make_server):
+    c = Raw(make_server(telemetry=None).config.path)
+    assert "no telemetry source" in c.call("telemetry.subscribe")["error"]["message"]
+    c.close()
+
+
+# -- the socket file --------------------------------------------------------------------------
+
+def test_the_socket_is_0660_in_a_0750_directory_it_created(server):
+    path = server.config.path
+    assert stat.S_ISSOCK(os.lstat(path).st_mode)
+    assert stat.S_IMODE(os.lstat(path).st_mode) == 0o660
+    assert stat.S_IMODE(os.stat(os.path.dirname(path)).st_mode) == 0o750
+    assert not [n for n in os.listdir(os.path.dirname(path)) if n != "control.sock"]
+
+
+def test_an_existing_directory_keeps_its_mode(make_server, tmp_path):
+    (tmp_path / "mine").mkdir(mode=0o700)
+    make_server(path=str(tmp_path / "mine" / "control.sock"))
+    assert stat.S_IMODE(os.stat(tmp_path / "mine").st_mode) == 0o700
+
+
+def test_a_stale_socket_is_replaced(make_server, tmp_path, caplog):
+    caplog.set_level(logging.INFO, "darwind.control")
+    path = str(tmp_path / "control.sock")
+    dead = socket.socket(socket.AF_UNIX)
+    dead.bind(path)
+    dead.close()  # the file stays, nobody listens: a daemon that died
+    server = make_server(path=path)
+    assert Raw(server.config.path).hello["method"] == "hello"
+    assert "removing stale socket" in caplog.text
+
+
+def test_a_live_socket_is_not_taken_over(server, loop):
+    other = ControlServer(build_methods(TABLES, loop.handlers()), ServerConfig(server.config.path))
+    with pytest.raises(ServerError, match="another process is listening"):
+        other.start()
+    other.stop()
+    assert Raw(server.config.path).call("status")["result"] == STATUS
+
+
+def test_the_server_is_a_context_manager(tmp_path, loop):
+    path = str(tmp_path / "control.sock")
+    with ControlServer(build_methods(TABLES, loop.handlers()), ServerConfig(path)):
+        assert Raw(path).call("status")["result"] == STATUS
+    assert not os.path.exists(path)
+
+
+def test_a_file_that_is_not_a_socket_is_left_alone(make_server, tmp_path):
+    path = tmp_path / "control.sock"
+    path.write_text("precious")
+    with pytest.raises(ServerError, match="exists and is not a socket"):
+        make_server(path=str(path))
+    assert path.read_text() == "precious"
+
+
+def test_stop_removes_the_socket_but_not_a_successors(make_server, tmp_path):
+    first = make_server(path=str(tmp_path / "a.sock"))
+    first.stop()
+    assert not os.path.exists(first.config.path)
+    second = make_server(path=str(tmp_path / "b.sock"))
+    os.unlink(second.config.path)
+    (tmp_path / "b.sock").write_text("a newer daemon's")
+    second.stop()
+    assert (tmp_path / "b.sock").read_text() == "a newer daemon's"
+
+
+def test_a_directory_that_cannot_be_made_is_a_clear_error(make_server, tmp_path):
+    with pytest.raises(ServerError, match="cannot create the socket directory"):
+        make_server(path=str(tmp_path / "no" / "such" / "control.sock"))
+
+
+# -- peers ------------------------------------------------------------------------------------
+
+def test_a_peer_off_the_allow_list_is_refused_logged_and_hung_up_on(make_server, caplog):
+    server = make_server(allow_uids=frozenset({424242}), allow_gids=frozenset({424242}))
+    c = Raw(server.config.path, hello=False)
+    refusal = c.read()
+    assert refusal["id"] is None and refusal["error"]["code"] == jsonrpc.FORBIDDEN
+    message = refusal["error"]["message"]
+    assert f"uid {os.getuid()}" in message and "424242" in message
+    assert c.read() is None
+    assert server.stats.refused == 1
+    assert f"refused pid {os.getpid()} uid {os.getuid()}" in caplog.text
+    assert "is not allowed to command darwind" in caplog.text
+    c.close()
+
+
+PEER_SCRIPT = """
+import socket, sys
+s = socket.socket(socket.AF_UNIX)
+s.settimeout(5)
+try:
+    s.connect(sys.argv[1])
+except OSError as e:
+    print("connect:", e.strerror)
+    raise SystemExit
+print(s.recv(4096).decode().strip())
+"""
+
+
+@needs_root
+@pytest.mark.parametrize("groups,allowed,expect", [
+    ((PEER_GROUP,), frozenset({PEER_GROUP}), '"method":"hello"'),   # a member: served
+    ((), frozenset({PEER_GROUP}), "connect: Permission denied"),     # the file mode stops it
+    ((PEER_GROUP,), frozenset({424243}), "permission denied: uid 65534"),  # the allow-list does
+])
+def test_peers_are_checked_with_their_supplementary_groups(make_server, shared_dir, groups,
+                                                           allowed, expect):
+    run = os.path.join(shared_dir, "run")
+    os.mkdir(run, 0o750)
+    os.chown(run, 0, PEER_GROUP)
+    server = make_server(path=os.path.join(run, "control.sock"), allow_uids=frozenset(),
+                         allow_gids=allowed)
+    os.chown(server.config.path, 0, PEER_GROUP)
+    result = as_nobody(["-c", PEER_SCRIPT, server.config.path], groups)
+    assert expect in result.stdout, (result.stdout, result.stderr)
+
+
+# -- construction -----------------------------------------------------------------------------
+
+def test_methods_without_handlers_are_refused_at_construction(tmp_path):
+    with pytest.raises(ValueError, match="without a handler: status, walk.start"):
+        ControlServer(method_table(TABLES), ServerConfig(str(tmp_path / "s")))
+
+
+def test_a_burst_smaller_than_a_batch_is_a_configuration_error(tmp_path):
+    with pytest.raises(ValueError, match="a full batch could never pass"):
+        ServerConfig(str(tmp_path / "s"), burst=10, max_batch=32)
+
+
+def test_an_over_long_socket_path_is_a_clear_error(make_server, tmp_path):
+    with pytest.raises(ServerError, match="too long for a Unix socket"):
+        make_server(path=str(tmp_path / ("x" * 100)))
+
+
+def test_the_socket_path_comes_from_the_flag_then_systemd_then_the_environment():
+    assert socket_path("/tmp/x.sock", {"RUNTIME_DIRECTORY": "/run/darwind"}) == "/tmp/x.sock"
+    assert socket_path(None, {"RUNTIME_DIRECTORY": "/run/darwind:/run/other"}) == \
+        "/run/darwind/control.sock"
+    assert socket_path(None, {"DARWIND_SOCKET": "/tmp/d.sock"}) == "/tmp/d.sock"
+    assert socket_path(None, {}) == "/run/darwind/control.sock"
+
+
+# -- fuzz -------------------------------------------------------------------------------------
+
+def _json_values():
+    scalars = st.none() | st.booleans() | st.integers() | st.floats(allow_nan=False) | st.text()
+    return st.recursive(scalars, lambda inner: st.lists(inner, max_size=4)
+                        | st.dictionaries(st.text(max_size=8), inner, max_size=4), max_leaves=12)
+
+
+def _requests():
+    names = st.sampled_from([m.name for m in method_table(TABLES)] + ["nope", ""])
+    params = st.dictionaries(st.sampled_from(["compass", "turn", "pan", "mode", "name",
+                                              "enabled", "fields", "rate", "bogus"]),
+                             _json_values(), max_size=3)
+    return st.fixed_dictionaries({"jsonrpc": st.sampled_from(["2.0", "1.0"]), "method": names},
+                                 optional={"params": params, "id": st.integers(0, 99)})
+
+
+LINES = (st.binary(max_size=200).map(lambda b: b.replace(b"\n", b" "))
+         | _json_values().map(lambda v: json.dumps(v).encode())
+         | _requests().map(lambda r: json.dumps(r).encode())
+         | st.lists(_requests(), min_size=1, max_size=5).map(lambda r: json.dumps(r).encode()))
+
+
+@pytest.fixture
+def fuzz_client(make_server):
+    """A client of a server whose rate limit stays out of the way of the fuzzer."""
+    c = Raw(make_server(rate=1e6, burst=100000).config.path)
+    yield c
+    c.close()
+
+
+@settings(max_examples=150, deadline=2000,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(lines=st.lists(LINES, min_size=1, max_size=5))
+def test_random_lines_never_stop_the_server_answering(fuzz_client, lines):
+    probe = b'{"jsonrpc": "2.0", "method": "status", "id": "probe"}'  # random ids are integers
+    fuzz_client.send(b"".join(line + b"\n" for line in lines) + probe + b"\n")
+    while True:  # the replies to the random lines come first
+        reply = fuzz_client.read()
+        assert reply is not None, "the server hung up"
+        if isinstance(reply, dict) and reply.get("id") == "probe":
+            break
+        assert isinstance(reply, list) or "method" in reply or "error" in reply \
+            or "result" in reply, reply
+    assert reply["result"] == STATUS
+
+
+def test_a_result_json_cannot_hold_is_an_internal_error(make_server, loop, caplog):
+    handlers = loop.handlers()
+    handlers["status"] = lambda params: {"when": object()}
+    c = Raw(make_server(handlers=handlers).config.path)
+    error = c.call("status")["error"]
+    assert error["code"] == jsonrpc.INTERNAL_ERROR and "the reply is not JSON" in error["message"]
+    assert "a reply is not JSON" in caplog.text
+    assert "result" in c.call("walk.stop")
+    c.close()
+
+
+def test_a_blocking_handler_is_named_in_the_log(make_server, loop, caplog):
+    handlers = loop.handlers()
+    handlers["walk.stop"] = lambda params: time.sleep(0.03)  # as if it waited on the loop
+    c = Raw(make_server(handlers=handlers).config.path)
+    assert c.call("walk.stop")["result"] is None
+    assert "the handler of walk.stop took" in caplog.text
+    assert "return the Pending instead of waiting on it" in caplog.text
+    c.close()
+
+
+def test_a_failing_telemetry_source_is_logged_once_and_serving_goes_on(make_server, caplog):
+    def broken() -> dict:
+        raise OSError("ring buffer unmapped")
+    c = Raw(make_server(telemetry=broken).config.path)
+    c.call("telemetry.subscribe", {"rate": 50})
+    assert c.drain(0.2) == []
+    assert caplog.text.count("the telemetry source failed: OSError: ring buffer unmapped") == 1
+    assert c.call("status")["result"] == STATUS
+    c.close()
