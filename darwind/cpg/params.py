@@ -1,0 +1,236 @@
+"""The CPG's parameters: one table of names, units, ranges and meanings, and the paper's presets.
+
+``PARAMS`` is what the command socket validates user requests against. A primitive set that
+introduces a new amplitude declares its spec in its YAML (``amplitudes:``); ``Cpg.specs`` is
+this table plus those.
+
+The defaults are Table 2 (the real DARwIn-OP) with the roll offsets angled inward, plus the
+values the paper leaves open, chosen here (the reasoning sits next to each value below):
+
+alpha = 1 /s
+    Eq. 2 makes z - O the profile high-passed at the corner alpha: the cycle mean converges to
+    the offset O, and an amplitude change settles with time constant 1/alpha. At the step
+    frequency omega the primitive comes out with gain omega/sqrt(omega^2 + alpha^2) and a phase
+    lead of atan(alpha/omega), so it differs from its analytic profile (minus the cycle mean) by
+    alpha/sqrt(omega^2 + alpha^2) of its amplitude (less for the higher harmonics of a bell). At
+    Table 2's omega = 5.24 /s, alpha = 1 gives 1.8 % amplitude loss, 11 deg of lead, a 19 %
+    difference (1.7 deg on A_compass = 9), and settles a change to 5 % in 3 s (2.5 step
+    cycles). DESIGN.md's rough MuJoCo model walked at 1-2 /s and fell at 0.5 /s; 1 keeps the
+    shape closest to what the tables were tuned on. tests/cpg/test_cpg_pattern.py shows the
+    trade.
+tau_adv = 250 rad/s
+    An advance adds tau_adv to the phase rate; at 250 it crosses the whole pi/2 advance window in
+    at most 6.3 ms, inside the 8 ms step that saw the load change, and it divides z's rate by
+    1 + tau_adv = 251, so the joints hold still (< 0.5 % of their normal motion) while the phase
+    jumps (Eq. 29/34). The step function stops the advance exactly at the window's edge (see
+    darwind.cpg.core), so a large tau_adv costs no overshoot.
+w_a_del = w_b_del = 0.1 rad
+    The delay windows |phi -+ pi/2| < w. A hold engages at most w before the nominal transition
+    (19 ms at Table 2's omega); the window, 2w = 0.2 rad wide, is wider than one step's phase
+    advance at the largest allowed omega (12 rad/s x 8 ms = 0.096 rad), so no step can jump over
+    it; it is 3 % of the cycle, so the delay acts only at the transition.
+tau_del = 30
+    A delay divides the phase rate by 1 + tau_del, so a held phase creeps through its window at
+    omega/31 (0.17 rad/s at Table 2): "held" for any observation shorter than a step, yet a foot
+    whose sensor never changes state cannot stop the walk for longer than the time to creep
+    across the window, 2w(1 + tau_del)/omega = 6.2/omega, about one step cycle (2pi/omega,
+    1.2 s). That bounds the seed's warning (5.4) that a stance-to-swing delay with a low
+    threshold can halt stepping.
+load_threshold_L/R = 7 N, load_hysteresis = 4 N
+    A foot counts as loaded above threshold + h/2 = 9 N and as unloaded below threshold - h/2 =
+    5 N. The robot weighs 2.9 kg, 28.4 N: a standing foot carries it all in single support and
+    about half (14 N) in double support, well above 9 N, so double support always reads as
+    "both loaded"; a swing foot carries 0 N at mid-swing (DESIGN.md), and 5 N is ten times an
+    FSR cell's 0.49 N minimum measurable load (reference/darwin-op-hardware.md, 3c), so
+    readings at the floor of the sensors' range, even summed over a foot's four cells (2 N),
+    leave a swinging foot unloaded. The 4 N band between the two levels keeps one touchdown or
+    lift-off from triggering twice (HULKs/Bit-Bots' lesson in
+    reference/anchors-walking-and-daemons.md, A4).
+amplitude_ramp = 20 deg/s
+    Every amplitude moves towards its commanded value at most this fast (start, stop and any
+    modulation). Table 2's largest amplitude, A_knee = 40, builds up in 2 s (1.7 step cycles);
+    a ball-following change of A_compass by 12 takes 0.6 s, half a step cycle.
+"""
+
+from __future__ import annotations
+
+import difflib
+from collections.abc import Mapping
+from dataclasses import dataclass
+from importlib import resources
+from importlib.resources.abc import Traversable
+from pathlib import Path
+
+import yaml
+
+from darwind.cpg.conventions import JOINTS
+
+Value = float | bool
+
+
+class ParamError(ValueError):
+    """A parameter name, value or file that the CPG refuses; the message says what would do."""
+
+
+@dataclass(frozen=True, slots=True)
+class ParamSpec:
+    """One settable CPG parameter: what it is, its unit, its allowed range and its default."""
+
+    name: str
+    unit: str
+    min: float
+    max: float
+    default: Value
+    description: str
+    kind: str = "float"  # "float" or "bool"
+
+    def check(self, value: object, where: str = "") -> Value:
+        """Return value as this parameter's type, or raise ParamError naming name, value, range."""
+        label = f"{where}{self.name}"
+        if self.kind == "bool":
+            if isinstance(value, bool):
+                return value
+            if isinstance(value, int) and value in (0, 1):
+                return bool(value)
+            raise ParamError(f"{label}: {value!r} is not a switch; use true or false")
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ParamError(f"{label}: {value!r} is not a number "
+                             f"(allowed {self.min:g} ... {self.max:g} {self.unit})")
+        number = float(value)
+        if not (self.min <= number <= self.max):  # also refuses NaN
+            raise ParamError(f"{label}: {value!r} is outside the allowed range "
+                             f"{self.min:g} ... {self.max:g} {self.unit}")
+        return number
+
+
+def _float(name: str, unit: str, lo: float, hi: float, default: float, text: str) -> ParamSpec:
+    return ParamSpec(name, unit, lo, hi, default, text)
+
+
+def _switch(name: str, default: bool, text: str) -> ParamSpec:
+    return ParamSpec(name, "", 0.0, 1.0, default, text, kind="bool")
+
+
+OFFSET_NAMES: tuple[str, ...] = tuple(f"O_{joint}" for joint in JOINTS)
+
+_SPECS: tuple[ParamSpec, ...] = (
+    # rhythm layer
+    _float("omega", "rad/s", 1.0, 12.0, 5.236,
+           "step frequency: one step cycle (a left and a right step) takes 2*pi/omega s"),
+    _float("k", "1/s", 0.0, 5.0, 1.0,
+           "coupling strength that holds the two legs' phases half a cycle apart"),
+    # pattern layer
+    _float("alpha", "1/s", 0.1, 10.0, 1.0,
+           "rate at which every joint returns to its offset; the high-pass corner of Eq. 2"),
+    _float("O_hip_yaw", "deg", -20.0, 20.0, 0.0, "hip yaw offset (+ toes to the left)"),
+    _float("O_hip_roll", "deg", -10.0, 10.0, -1.0,
+           "hip roll offset, mirrored (+ abducts; - angles the legs inward)"),
+    _float("O_hip_pitch", "deg", -60.0, 10.0, -30.0, "hip pitch offset (- thigh forward)"),
+    _float("O_knee", "deg", 0.0, 100.0, 40.0, "knee offset (+ bends)"),
+    _float("O_ankle_pitch", "deg", -30.0, 70.0, 20.0,
+           "ankle pitch offset (+ toes up; flat sole at hip_pitch + knee)"),
+    _float("O_ankle_roll", "deg", -10.0, 10.0, 1.0,
+           "ankle roll offset, mirrored (+ outer edge up; flat sole at -hip_roll)"),
+    # motion primitive amplitudes of the default set (darwind/cpg/primitives.yaml)
+    _float("A_balancing", "deg", 0.0, 25.0, 10.0,
+           "balancing: lateral sway of hip and ankle roll that puts the body over the stance foot"),
+    _float("A_hip", "deg", 0.0, 40.0, 20.0, "flexion: hip flexion at mid-swing (foot clearance)"),
+    _float("A_knee", "deg", 0.0, 80.0, 40.0, "flexion: knee bend at mid-swing (foot clearance)"),
+    _float("A_compass", "deg", -16.0, 16.0, 9.0,
+           "compass: fore-aft leg swing, i.e. step length; negative walks backwards"),
+    _float("A_turn", "deg", -15.0, 15.0, 0.0, "turning: hip yaw swing; + turns left"),
+    _float("A_yield", "deg", 0.0, 10.0, 2.0, "knee yield: knee flexion at mid-stance"),
+    _float("A_rotation", "deg", -15.0, 15.0, 10.0,
+           "pelvis rotation: hip yaw twist; + moves the stance-side hip forward during swing"),
+    # start, stop, modulation
+    _float("amplitude_ramp", "deg/s", 1.0, 10000.0, 20.0,
+           "fastest change of any amplitude (start, stop, modulation); 10000 is a step"),
+    _float("stop_tolerance", "deg", 0.01, 5.0, 0.1,
+           "a stop is complete when every joint is this close to its offset"),
+    # phase regulation (Eq. 25-37)
+    _switch("regulation", True, "phase regulation from the foot loads; false turns all four off"),
+    _switch("reg_a_adv", True, "early touchdown in late swing advances the phase into stance"),
+    _switch("reg_a_del", True, "no touchdown at the swing-to-stance boundary holds the phase"),
+    _switch("reg_b_adv", True, "early unload in late stance advances the phase into swing"),
+    _switch("reg_b_del", True,
+            "a foot still loaded at the stance-to-swing boundary holds the phase"),
+    _float("tau_adv", "rad/s", 10.0, 5000.0, 250.0,
+           "advance strength: added to the phase rate, divides the joints' rate by 1 + tau_adv"),
+    _float("tau_del", "", 1.0, 1000.0, 30.0,
+           "delay strength: divides the phase rate by 1 + tau_del"),
+    _float("w_a_del", "rad", 0.01, 1.0, 0.1,
+           "half-width of the swing-to-stance delay window around phase pi/2"),
+    _float("w_b_del", "rad", 0.01, 1.0, 0.1,
+           "half-width of the stance-to-swing delay window around phase -pi/2"),
+    _float("load_threshold_L", "N", 0.5, 30.0, 7.0, "left foot load threshold (total newtons)"),
+    _float("load_threshold_R", "N", 0.5, 30.0, 7.0, "right foot load threshold (total newtons)"),
+    _float("load_hysteresis", "N", 0.0, 10.0, 4.0,
+           "loaded above threshold + h/2, unloaded below threshold - h/2"),
+)
+
+PARAMS: Mapping[str, ParamSpec] = {spec.name: spec for spec in _SPECS}
+"""Every parameter of the CPG with the default primitive set, by name."""
+
+
+def check_param(specs: Mapping[str, ParamSpec], name: str, value: object,
+                where: str = "") -> Value:
+    """Validate one name and value against specs; unknown names get the closest known ones."""
+    spec = specs.get(name)
+    if spec is None:
+        close = difflib.get_close_matches(name, list(specs), n=3)
+        hint = f"; did you mean {', '.join(close)}?" if close else ""
+        raise ParamError(f"{where}{name}: unknown CPG parameter{hint}")
+    return spec.check(value, where)
+
+
+def defaults(specs: Mapping[str, ParamSpec] = PARAMS) -> dict[str, Value]:
+    """The default value of every parameter in specs."""
+    return {name: spec.default for name, spec in specs.items()}
+
+
+def _preset_dir() -> Traversable:
+    return resources.files("darwind.cpg").joinpath("presets")
+
+
+def preset_names() -> tuple[str, ...]:
+    """Names of the presets shipped with darwind ("table1", "table2", "table3")."""
+    return tuple(sorted(entry.name[:-5] for entry in _preset_dir().iterdir()
+                        if entry.name.endswith(".yaml")))
+
+
+def load_preset(name_or_path: str | Path,
+                specs: Mapping[str, ParamSpec] = PARAMS) -> dict[str, Value]:
+    """Every parameter's value for a shipped preset name or a preset YAML file, validated."""
+    path = Path(name_or_path)
+    if path.suffix in (".yaml", ".yml") or path.exists():
+        origin, text = str(path), path.read_text(encoding="utf-8")
+    else:
+        entry = _preset_dir().joinpath(f"{name_or_path}.yaml")
+        if not entry.is_file():
+            raise ParamError(f"unknown CPG preset {str(name_or_path)!r}; "
+                             f"shipped: {', '.join(preset_names())}, or give a .yaml path")
+        origin, text = f"presets/{name_or_path}.yaml", entry.read_text(encoding="utf-8")
+    return parse_preset(yaml.safe_load(text), origin, specs)
+
+
+def parse_preset(data: object, origin: str,
+                 specs: Mapping[str, ParamSpec] = PARAMS) -> dict[str, Value]:
+    """Defaults overridden by a preset's ``params:`` mapping, every key and value checked."""
+    if not isinstance(data, dict) or set(data) - {"description", "params"}:
+        raise ParamError(f"{origin}: a preset is a mapping with 'params' "
+                         f"(and optionally 'description')")
+    given = data.get("params")
+    if not isinstance(given, dict):
+        raise ParamError(f"{origin}: 'params' must be a mapping of parameter names to values")
+    values = defaults(specs)
+    for name, value in given.items():
+        values[name] = check_param(specs, str(name), value, where=f"{origin}: params.")
+    return values
+
+
+def check_params(values: Mapping[str, object], specs: Mapping[str, ParamSpec]) -> dict[str, Value]:
+    """Defaults overridden by values, every name and value checked against specs."""
+    result = defaults(specs)
+    for name, value in values.items():
+        result[name] = check_param(specs, name, value)
+    return result
