@@ -1,0 +1,160 @@
+"""The daemon's configuration: one declared schema, built-in defaults, strict checks.
+
+`darwind run --config FILE` merges FILE over these defaults; every key is checked like the
+calibration (darwind.robot.calibration's schema machinery): unknown keys get a "did you mean",
+values their range, and each error names the file, the line, the key and the allowed range.
+Calibration is per robot (offsets, sensors); this file is how the daemon behaves (loop, safety,
+gait, socket) and is usually the same on every robot of a lab.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+from darwind.behaviour.ball_follow import BallFollowConfig
+from darwind.behaviour.fall import FallThresholds
+from darwind.cpg.params import preset_names
+from darwind.loop import LoopConfig
+from darwind.robot.calibration import (CalibrationError, Choice, IntList, Number, Record, _key,
+                                       load_tree)
+
+
+class ConfigError(CalibrationError):
+    """A daemon configuration file that does not follow the schema; lists every problem."""
+
+    def __str__(self) -> str:
+        return "bad configuration:\n  " + "\n  ".join(map(str, self.problems))
+
+
+@dataclass(frozen=True, slots=True)
+class BusSection:
+    latency_ms: float = _key(Number(float, 0.0, 50.0, "ms"), "USB margin added to every "
+                             "reply deadline (FTDI latency timer at 1 ms: 3 ms is ample)")
+    boot_wait_s: float = _key(Number(float, 0.0, 5.0, "s"), "wait after DXL power on")
+
+
+@dataclass(frozen=True, slots=True)
+class LoopSection:
+    rate_hz: float = _key(Number(float, 25.0, 250.0, "Hz"), "control rate (ROBOTIS: 125)")
+    realtime_priority: int = _key(Number(int, 0, 99), "SCHED_FIFO priority, 0 = do not ask")
+    stale_cycles: int = _key(Number(int, 1, 250, "cycles"), "a device silent longer than this "
+                             "stops the walk")
+
+
+@dataclass(frozen=True, slots=True)
+class StartupSection:
+    move_s: float = _key(Number(float, 2.0, 30.0, "s"), "slow move to the standing posture")
+    max_joint_speed_dps: float = _key(Number(float, 5.0, 360.0, "deg/s"), "and no joint "
+                                      "faster than this on the way")
+    p_gain: int = _key(Number(int, 1, 254), "servo P gain while standing and walking "
+                       "(ROBOTIS: 32)")
+
+
+@dataclass(frozen=True, slots=True)
+class GaitSection:
+    preset: str = _key(Choice(tuple(preset_names())), "CPG parameter table at start-up")
+
+
+@dataclass(frozen=True, slots=True)
+class SafetySection:
+    safe_state: str = _key(Choice(("crouch", "torque_off")), "after a fall, an estop or a "
+                           "fatal fault")
+    safe_move_s: float = _key(Number(float, 0.1, 5.0, "s"), "time to reach the crouch")
+    shutdown_timeout_s: float = _key(Number(float, 0.5, 30.0, "s"), "SIGTERM: longest wait "
+                                     "for the walk to ramp down")
+    fall_forward_g: float = _key(Number(float, -1.5, 0.0, "g"), "mean accel Y below this: "
+                                 "fallen forward (ROBOTIS: 390 counts = -0.953 g)")
+    fall_backward_g: float = _key(Number(float, 0.0, 1.5, "g"), "mean accel Y above this: "
+                                  "fallen backward (ROBOTIS: 580 counts = 0.531 g)")
+    fall_side_g: float = _key(Number(float, 0.2, 1.5, "g"), "|mean accel X| above this: "
+                              "fallen sideways")
+    fall_window_cycles: int = _key(Number(int, 1, 30, "cycles"), "samples averaged (the "
+                                   "framework's 30 would take 240 ms alone)")
+    low_voltage_v: float = _key(Number(float, 6.0, 16.0, "V"), "battery below this is reported")
+
+
+@dataclass(frozen=True, slots=True)
+class BallFollowSection:
+    compass_horizon: float = _key(Number(float, -20.0, 20.0, "deg"), "A_compass with the gaze "
+                                  "at the horizon (seed: 12)")
+    compass_feet: float = _key(Number(float, -20.0, 20.0, "deg"), "A_compass with the gaze at "
+                               "the feet (seed: 0)")
+    turn_full: float = _key(Number(float, 0.0, 30.0, "deg"), "A_turn at pan = pan_full_deg "
+                            "(seed: 15)")
+    pan_full_deg: float = _key(Number(float, 10.0, 120.0, "deg"), "head pan for turn_full "
+                               "(seed: 90)")
+    lost_frames: int = _key(Number(int, 0, 300, "frames"), "ball missing this long stops "
+                            "the walk")
+
+
+@dataclass(frozen=True, slots=True)
+class SocketSection:
+    allow_uids: tuple = _key(IntList(0, 2**32 - 2), "user IDs allowed besides root and the "
+                             "daemon's own user")
+    allow_gids: tuple = _key(IntList(0, 2**32 - 2), "group IDs allowed (empty: the daemon's "
+                             "own group, i.e. the service's)")
+    max_clients: int = _key(Number(int, 1, 64), "connections at once")
+    rate: float = _key(Number(float, 1.0, 1000.0, "req/s"), "requests per second per client")
+
+
+@dataclass(frozen=True, slots=True)
+class DaemonConfig:
+    """Everything about how the daemon runs. Each field is one section of the YAML file."""
+
+    bus: BusSection = _key(Record(BusSection), "serial bus timing")
+    loop: LoopSection = _key(Record(LoopSection), "the real-time loop")
+    startup: StartupSection = _key(Record(StartupSection), "start-up")
+    gait: GaitSection = _key(Record(GaitSection), "walking")
+    safety: SafetySection = _key(Record(SafetySection), "safe state and fault thresholds")
+    ball_follow: BallFollowSection = _key(Record(BallFollowSection), "ball following")
+    socket: SocketSection = _key(Record(SocketSection), "command socket")
+
+    @property
+    def bus_latency_s(self) -> float:
+        return self.bus.latency_ms / 1000.0
+
+    @property
+    def boot_wait_s(self) -> float:
+        return self.bus.boot_wait_s
+
+    @property
+    def realtime_priority(self) -> int:
+        return self.loop.realtime_priority
+
+    @property
+    def p_gain(self) -> int:
+        return self.startup.p_gain
+
+    @property
+    def loop_config(self) -> LoopConfig:
+        """What the loop needs, in its own terms."""
+        s = self.safety
+        b = self.ball_follow
+        return LoopConfig(
+            rate_hz=self.loop.rate_hz, preset=self.gait.preset, startup_move_s=self.startup.move_s,
+            max_joint_speed_dps=self.startup.max_joint_speed_dps,
+            stale_cycles=self.loop.stale_cycles, safe_state=s.safe_state,
+            safe_move_s=s.safe_move_s, shutdown_timeout_s=s.shutdown_timeout_s,
+            low_voltage_v=s.low_voltage_v,
+            fall=FallThresholds(s.fall_forward_g, s.fall_backward_g, s.fall_side_g,
+                                s.fall_window_cycles),
+            ball_follow=BallFollowConfig(compass_horizon=b.compass_horizon,
+                                         compass_feet=b.compass_feet, turn_full=b.turn_full,
+                                         pan_full_deg=b.pan_full_deg, turn_max=b.turn_full,
+                                         lost_frames=b.lost_frames))
+
+
+DEFAULT_PATH = Path(__file__).resolve().parent / "daemon.yaml"
+SCHEMA = Record(DaemonConfig)
+
+
+def load_config(path: str | os.PathLike | None = None,
+                default: str | os.PathLike = DEFAULT_PATH) -> DaemonConfig:
+    """The built-in defaults with the file at `path` (if any) merged over them."""
+    try:
+        return load_tree(SCHEMA, [default] + ([path] if path is not None else []))
+    except CalibrationError as exc:
+        raise ConfigError(list(exc.problems)) from None
+

@@ -1,0 +1,176 @@
+"""The command socket bound to a running daemon: method params from their owners, handlers that
+hand closures to the loop's inbox, and telemetry from the ring.
+
+Validation happens here, in the server's thread, against the owners' tables (the CPG's parameter
+specs, the head's limits, the presets, the postures, the telemetry record); the loop only ever
+runs a closure that was already checked. Slow work (reading calibration YAML) is done here too,
+and only its result crosses into the loop.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import math
+from typing import TYPE_CHECKING, Any, Callable, Iterator, Mapping
+
+from darwind.control.jsonrpc import COMMAND_FAILED, Param, RpcError
+from darwind.control.methods import Tables, build_methods
+from darwind.control.server import ControlServer, ServerConfig, socket_path
+from darwind.cpg.core import MECHANISMS
+from darwind.cpg.params import preset_names
+from darwind.mailbox import Pending
+from darwind.robot.postures import POSTURES
+from darwind.telemetry.record import FAULT_BITS, FIELDS, MODES, names_of
+
+if TYPE_CHECKING:
+    from darwind.daemon import Daemon
+    from darwind.loop import Loop
+
+log = logging.getLogger("darwind.control")
+
+# walk.set's protocol names for the CPG's parameters; every other CPG name passes as is.
+WALK_ALIASES = {"compass": "A_compass", "turn": "A_turn"}
+REGULATION_PARAMS = ("tau_adv", "tau_del", "w_a_del", "w_b_del", "load_threshold_L",
+                     "load_threshold_R", "load_hysteresis")
+
+
+def _param(name: str, spec: Any) -> Param:
+    if spec.kind == "bool":
+        return Param(name, bool, doc=spec.description)
+    return Param(name, float, min=spec.min, max=spec.max, unit=spec.unit, doc=spec.description)
+
+
+def tables_for(loop: Loop) -> Tables:
+    """The socket's validation tables, from the loop's CPG, head limits, presets and postures."""
+    specs = loop.cpg.specs
+    aliased = {v: k for k, v in WALK_ALIASES.items()}
+    walk = [_param(aliased.get(name, name), spec) for name, spec in specs.items()
+            if spec.kind != "bool" and name not in REGULATION_PARAMS]
+    head = loop.config.head
+    return Tables(
+        walk=walk,
+        head=(Param("pan", min=head.pan_limits_deg[0], max=head.pan_limits_deg[1], unit="deg",
+                    doc="head pan, + looks left"),
+              Param("tilt", min=head.tilt_limits_deg[0], max=head.tilt_limits_deg[1], unit="deg",
+                    doc="head tilt, + looks up")),
+        regulation=[_param(n, specs[n]) for n in REGULATION_PARAMS if n in specs],
+        mechanisms=tuple(MECHANISMS),
+        presets=preset_names(),
+        postures=("stance",) + tuple(POSTURES),
+        telemetry_fields=tuple(name for name, _, _ in FIELDS),
+    )
+
+
+def telemetry_provider(loop: Loop) -> Callable[[], Mapping[str, Any] | None]:
+    """The newest telemetry record as JSON-ready values: arrays as lists, NaN as None,
+    mode and faults by name (as darwinctl watch shows them)."""
+    def latest() -> Mapping[str, Any] | None:
+        rec = loop.ring.latest()
+        if rec is None:
+            return None
+        out: dict[str, Any] = {}
+        for name, _, count in FIELDS:
+            value = rec[name]
+            out[name] = ([None if isinstance(v, float) and math.isnan(v) else v
+                          for v in value.tolist()] if count > 1 else value.item())
+        out["mode"] = MODES[out["mode"]]
+        out["faults"] = names_of(out["faults"], FAULT_BITS)
+        return out
+    return latest
+
+
+def handlers_for(daemon: Daemon) -> dict[str, Callable[[dict[str, Any]], Any]]:
+    """One handler per daemon method: each returns the Pending of a closure for the loop."""
+    loop = daemon.loop
+    assert loop is not None
+    inbox = loop.inbox
+
+    def on_loop(fn: Callable[[Loop], Any]) -> Pending:
+        return inbox.submit(fn)
+
+    def walk_set(p: dict[str, Any]) -> Pending:
+        values = {WALK_ALIASES.get(k, k): v for k, v in p.items() if v is not None}
+        if not values:
+            raise RpcError(-32602, "walk.set: name at least one parameter, e.g. "
+                           '{"compass": 8}')
+        return on_loop(lambda lp: _walk_result(lp.walk_set(values)))
+
+    def regulation_set(p: dict[str, Any]) -> Pending:
+        mech = p.get("mechanism")
+        values: dict[str, Any] = {k: v for k, v in p.items()
+                                  if k in REGULATION_PARAMS and v is not None}
+        if mech is None:
+            values["regulation"] = p["enabled"]
+            if p["enabled"]:
+                values.update({f"reg_{m}": True for m in MECHANISMS})
+        else:
+            values[f"reg_{mech}"] = p["enabled"]
+            if p["enabled"]:
+                values["regulation"] = True
+        return on_loop(lambda lp: _regulation_result(lp, lp.walk_set(values)))
+
+    def calibration_reload(p: dict[str, Any]) -> Pending:
+        from darwind.robot.calibration import CalibrationError, load_calibration
+        try:
+            calibration = load_calibration(daemon.args.calibration)
+        except CalibrationError as exc:
+            raise RpcError(COMMAND_FAILED, str(exc)) from None
+
+        def apply(lp: Loop) -> dict[str, Any]:
+            lp.body.calibrate(calibration)
+            daemon.calibration = calibration
+            return {"file": daemon.args.calibration or "calibration/default.yaml"}
+        return on_loop(apply)
+
+    return {
+        "status": lambda p: on_loop(lambda lp: lp.status()),
+        "walk.start": lambda p: on_loop(lambda lp: lp.walk_start()),
+        "walk.stop": lambda p: on_loop(lambda lp: lp.walk_stop()),
+        "walk.set": walk_set,
+        "gait.preset": lambda p: on_loop(lambda lp: _walk_result(lp.gait_preset(p["name"]), lp)),
+        "mode.set": lambda p: on_loop(lambda lp: lp.set_mode(p["mode"])),
+        "head.set": lambda p: on_loop(lambda lp: lp.set_head(p.get("pan"), p.get("tilt"))),
+        "torque.set": lambda p: on_loop(lambda lp: lp.set_torque(p["enabled"])),
+        "posture.set": lambda p: on_loop(lambda lp: lp.set_posture(p["name"])),
+        "regulation.set": regulation_set,
+        "calibration.reload": calibration_reload,
+        "estop": lambda p: on_loop(lambda lp: lp.estop()),
+    }
+
+
+def _walk_result(values: Mapping[str, Any], loop: Loop | None = None) -> dict[str, Any]:
+    aliased = {v: k for k, v in WALK_ALIASES.items()}
+    if loop is not None:
+        values = {n: loop.cpg.get(n) for n in ("A_compass", "A_turn", "omega")} | dict(values)
+    return {aliased.get(k, k): v for k, v in values.items()}
+
+
+def _regulation_result(loop: Loop, _: Any) -> dict[str, Any]:
+    cpg = loop.cpg
+    on = bool(cpg.get("regulation"))
+    out: dict[str, Any] = {m: on and bool(cpg.get(f"reg_{m}")) for m in MECHANISMS}
+    out.update({n: cpg.get(n) for n in REGULATION_PARAMS if n in cpg.specs})
+    return out
+
+
+@contextlib.contextmanager
+def start_control(daemon: Daemon) -> Iterator[ControlServer]:
+    """The command socket for a daemon whose loop exists, stopped on exit."""
+    loop = daemon.loop
+    assert loop is not None
+    sock = daemon.config.socket
+    defaults = ServerConfig(path=socket_path(daemon.args.socket))
+    config = ServerConfig(
+        path=defaults.path,
+        allow_uids=defaults.allow_uids | frozenset(sock.allow_uids),
+        allow_gids=frozenset(sock.allow_gids) or defaults.allow_gids,
+        max_clients=sock.max_clients, rate=sock.rate, burst=max(defaults.burst, defaults.max_batch))
+    server = ControlServer(build_methods(tables_for(loop), handlers_for(daemon)), config,
+                           telemetry=telemetry_provider(loop))
+    server.start()
+    log.info("command socket at %s", config.path)
+    try:
+        yield server
+    finally:
+        server.stop()

@@ -1,0 +1,254 @@
+"""`darwind run`: start the robot, run the loop, keep it safe, stop cleanly.
+
+Start-up (darwind.robot.bringup) checks every device before anything moves; the loop
+(darwind.loop) then moves slowly to the standing posture and only then tells systemd READY=1.
+Around the loop: the command socket (darwind.control), the vision process (darwind.vision), the
+telemetry recorder and the serial capture, each feeding or reading the loop through
+darwind.mailbox and the telemetry ring, never blocking it.
+
+Exit codes: 0 after SIGTERM/SIGINT (walk stopped, robot crouched); 2 bad configuration or
+command line; 3 start-up found the robot wrong (missing or unexpected devices); 1 an unexpected
+error (the robot was put in its safe state first, when the bus allowed it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import ctypes
+import ctypes.util
+import logging
+import os
+import signal
+import sys
+import threading
+import time
+from contextlib import ExitStack
+from typing import Any
+
+from darwind import __version__
+from darwind.bus import Bus, BusError, PortGone, open_port
+from darwind.config import ConfigError, DaemonConfig, load_config
+from darwind.loop import Loop
+from darwind.mailbox import Inbox, Latest
+from darwind.robot.body import BodyIO
+from darwind.robot.bringup import StartupError, bring_up
+from darwind.robot.calibration import CalibrationError, load_calibration
+from darwind.robot.joints import JOINTS
+from darwind.systemd_notify import Notifier
+from darwind.telemetry.ring import TelemetryRing
+
+log = logging.getLogger("darwind")
+
+SIM_URL = "dxlsim://"
+REOPEN_INTERVAL_S = 1.0
+EXIT_OK, EXIT_FAILURE, EXIT_CONFIG, EXIT_STARTUP = 0, 1, 2, 3
+
+
+def enable_realtime(priority: int) -> None:
+    """SCHED_FIFO and locked memory when the process may have them; one log line either way."""
+    notes = []
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        notes.append(f"SCHED_FIFO priority {priority}")
+    except (PermissionError, OSError) as exc:
+        notes.append(f"no SCHED_FIFO ({exc.strerror or exc}; grant LimitRTPRIO or run the "
+                     "systemd unit)")
+    libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+    mcl_current, mcl_future = 1, 2
+    if libc.mlockall(mcl_current | mcl_future) == 0:
+        notes.append("memory locked")
+    else:
+        notes.append(f"memory not locked ({os.strerror(ctypes.get_errno())}; raise "
+                     "LimitMEMLOCK)")
+    log.info("real time: %s", ", ".join(notes))
+
+
+class Daemon:
+    """One run of the daemon: the port, the bus, the loop and what feeds it."""
+
+    def __init__(self, args: argparse.Namespace, config: DaemonConfig, calibration: Any) -> None:
+        self.args = args
+        self.config = config
+        self.calibration = calibration
+        self.port_name = SIM_URL + (args.sim_options or "") if args.sim else args.port
+        self.inbox = Inbox()
+        self.vision: Latest = Latest()
+        self.ring = TelemetryRing()
+        self.notifier = Notifier()
+        self.stop = threading.Event()
+        self.loop: Loop | None = None
+        self.port: Any = None
+
+    # ---- the port -----------------------------------------------------------------------------
+
+    def open(self) -> Bus:
+        """Open the port (capturing its traffic if asked) and wrap it in a Bus."""
+        port = open_port(self.port_name)
+        if self.args.capture:
+            from darwind.bus.capture import CaptureWriter, CapturingPort
+            self._capture = getattr(self, "_capture", None) or CaptureWriter(self.args.capture)
+            port = CapturingPort(port, self._capture)
+        self.port = port
+        return Bus(port, latency=self.config.bus_latency_s)
+
+    def close_port(self) -> None:
+        if self.port is not None:
+            try:
+                self.port.close()
+            except Exception as exc:  # an unplugged port may fail to close; it is gone anyway
+                log.debug("closing the port: %s", exc)
+            self.port = None
+
+    def reopen(self) -> Bus | None:
+        """After the port vanished: retry opening it until it is back or a stop is asked."""
+        self.notifier.status("port lost; reopening")
+        while not self.stop.is_set():
+            try:
+                return self.open()
+            except (OSError, BusError, ValueError) as exc:
+                log.warning("port %s not back yet (%s); retrying in %.0f s", self.port_name, exc,
+                            REOPEN_INTERVAL_S)
+                self.stop.wait(REOPEN_INTERVAL_S)
+        return None
+
+    # ---- start-up -----------------------------------------------------------------------------
+
+    def start_robot(self, bus: Bus) -> Loop:
+        """Bring the robot up and return a loop that will move it slowly to standing."""
+        body = BodyIO(self.calibration, JOINTS, feet=True)
+        devices, measured = bring_up(bus, body, boot_wait_s=self.config.boot_wait_s,
+                                     p_gain=self.config.p_gain)
+        loop = self.loop
+        if loop is None:
+            loop = Loop(bus, body, self.config.loop_config, inbox=self.inbox, vision=self.vision,
+                        ring=self.ring, notifier=self.notifier, on_ready=self._ready)
+            loop.stop_requested = self.stop
+        else:  # after a reconnect: same loop state and subscribers, fresh body and bus
+            loop.bus, loop.body = bus, body
+            loop.cpg.stop()
+            loop.cpg.reset()
+        loop.devices = devices
+        loop.begin(measured)
+        goals, _ = body.encode(loop.targets)
+        bus.send(goals)           # goal = where each servo is, before torque comes on
+        loop._torque(True)
+        return loop
+
+    def _ready(self) -> None:
+        self.notifier.ready(f"standing; mode {self.loop.mode if self.loop else 'idle'}")
+
+    # ---- running ------------------------------------------------------------------------------
+
+    def run(self) -> int:
+        with ExitStack() as stack:
+            signal.signal(signal.SIGTERM, lambda *_: self.stop.set())
+            signal.signal(signal.SIGINT, lambda *_: self.stop.set())
+            bus = self.open()
+            stack.callback(self.close_port)
+            try:
+                self.loop = self.start_robot(bus)
+            except StartupError as exc:
+                log.error("%s", exc)
+                self.notifier.status(f"start-up failed: {exc.problems[0]}")
+                return EXIT_STARTUP
+            if self.config.realtime_priority:
+                enable_realtime(self.config.realtime_priority)
+            self._start_services(stack)
+            if self.args.duration:
+                timer = threading.Timer(self.args.duration, self.stop.set)
+                timer.daemon = True
+                timer.start()
+            log.info("darwind %s running on %s at %.0f Hz", __version__, self.port_name,
+                     self.config.loop.rate_hz)
+            while True:
+                try:
+                    self.loop.run()
+                    break
+                except PortGone as exc:
+                    log.error("port lost: %s; stopping the loop and reopening", exc)
+                    self.loop._fault("port_lost", str(exc))
+                    self.close_port()
+                    bus = self.reopen()
+                    if bus is None:
+                        break
+                    try:
+                        self.start_robot(bus)
+                    except (StartupError, BusError) as err:
+                        log.error("port is back but the robot is not: %s", err)
+                        self.close_port()
+                        bus = None
+                        continue
+                    self.loop._clear("port_lost")
+                    log.info("port back; the robot stands up again and waits in mode idle")
+            self.notifier.stopping("stopping: robot crouched")
+            t = self.loop.ticker
+            if t is not None:
+                log.info("stopped after %d cycles, %d overruns", t.cycle, t.overruns)
+        return EXIT_OK
+
+    def _start_services(self, stack: ExitStack) -> None:
+        """The recorder, the command socket and the vision process, as asked."""
+        if self.args.record:
+            from darwind.telemetry.recorder import Recorder
+            recorder = Recorder(self.ring, self.args.record)
+            recorder.start()
+            stack.callback(recorder.stop)
+        if getattr(self, "_capture", None) is not None:
+            stack.callback(self._capture.close)
+        if not self.args.no_socket:
+            from darwind.control.service import start_control
+            stack.enter_context(start_control(self))
+        if self.args.camera and self.args.camera != "none":
+            from darwind.vision.process import VisionProcess
+            vision = VisionProcess(self.args.camera, self.vision,
+                                   thresholds=self.calibration.ball,
+                                   controls=self.calibration.camera)
+            vision.start()
+            stack.callback(vision.stop)
+
+
+def _run(args: argparse.Namespace) -> int:
+    if not args.sim and not args.port:
+        print("darwind run: give --port PATH_OR_URL (e.g. /dev/ttyUSB0, /dev/cm730) or --sim "
+              "for the built-in simulated robot", file=sys.stderr)
+        return EXIT_CONFIG
+    try:
+        config = load_config(args.config)
+        calibration = load_calibration(args.calibration)
+    except (ConfigError, CalibrationError) as exc:
+        print(f"darwind run: {exc}", file=sys.stderr)
+        return EXIT_CONFIG
+    daemon = Daemon(args, config, calibration)
+    try:
+        return daemon.run()
+    except (OSError, BusError) as exc:
+        log.error("%s: %s", daemon.port_name, exc)
+        return EXIT_FAILURE
+    except Exception:
+        log.exception("unexpected error; the robot was put in its safe state")
+        return EXIT_FAILURE
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("run", help="run the daemon: start the robot and walk on command",
+                       description=__doc__.split("\n\n")[0])
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--port", help="serial port or URL of the CM-730 (/dev/cm730, "
+                       "/dev/ttyUSB0, a `darwind sim-bus` pty, dxlsim://...)")
+    where.add_argument("--sim", action="store_true", help="run against the built-in simulated "
+                       "robot (no hardware needed)")
+    p.add_argument("--sim-options", default="", metavar="QUERY",
+                   help="options for --sim as a URL query, e.g. '?seed=1&drop=7:0.1' "
+                   "(see `darwind sim-bus --help`)")
+    p.add_argument("--config", help="daemon configuration YAML (default: built-in defaults)")
+    p.add_argument("--calibration", help="per-robot calibration YAML, merged over "
+                   "calibration/default.yaml")
+    p.add_argument("--record", metavar="FILE", help="write telemetry to FILE (.npy)")
+    p.add_argument("--capture", metavar="FILE", help="record the serial traffic to FILE")
+    p.add_argument("--socket", help="command socket path (default $RUNTIME_DIRECTORY/"
+                   "control.sock)")
+    p.add_argument("--no-socket", action="store_true", help="do not open the command socket")
+    p.add_argument("--camera", default="none", help="none, /dev/videoN, a video/image file, "
+                   "or synthetic[:options]")
+    p.add_argument("--duration", type=float, help="stop by itself after this many seconds")
+    p.set_defaults(func=_run)

@@ -1,0 +1,35 @@
+# darwind daemon configuration: the built-in defaults. `darwind run --config FILE` merges FILE
+# over this one (give only what differs). The schema, with ranges and units, is darwind/config.py.
+bus:
+  latency_ms: 3.0        # USB margin per transaction (FTDI latency timer at 1 ms)
+  boot_wait_s: 0.3       # after switching DXL power on (ROBOTIS: 300 ms)
+loop:
+  rate_hz: 125.0         # the ROBOTIS motion timer's 8 ms
+  realtime_priority: 40  # SCHED_FIFO when permitted (the systemd unit grants it); 0 = off
+  stale_cycles: 10       # 80 ms without an answer from a device stops the walk
+startup:
+  move_s: 3.0            # slow move from wherever the servos are to standing
+  max_joint_speed_dps: 60.0
+  p_gain: 32             # ROBOTIS default for every joint
+gait:
+  preset: table2         # the paper's real-robot parameters
+safety:
+  safe_state: crouch     # crouch: hold a low posture; torque_off: limp
+  safe_move_s: 0.6
+  shutdown_timeout_s: 8.0
+  fall_forward_g: -0.953 # ROBOTIS: 390 counts
+  fall_backward_g: 0.531 # ROBOTIS: 580 counts
+  fall_side_g: 0.75
+  fall_window_cycles: 5  # 40 ms of averaging; the framework's 240 ms would miss the 250 ms budget
+  low_voltage_v: 10.5
+ball_follow:
+  compass_horizon: 12.0  # seed 4.4: gaze at the horizon -> A_compass 12
+  compass_feet: 0.0      # gaze at the feet -> 0
+  turn_full: 15.0        # pan +-90 deg -> A_turn +-15
+  pan_full_deg: 90.0
+  lost_frames: 10        # ROBOTIS BallFollower's NoBallMaxCount
+socket:
+  allow_uids: []
+  allow_gids: []
+  max_clients: 8
+  rate: 50.0

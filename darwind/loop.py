@@ -1,0 +1,562 @@
+"""The real-time loop: the imperative shell around the pure parts, one 8 ms cycle at a time.
+
+Each cycle (DESIGN.md "One cycle"):
+
+1. wait for the absolute deadline (darwind.ticker);
+2. one BULK_READ, folded into the sensor frame (darwind.robot.body);
+3. apply the commands that arrived (darwind.mailbox.Inbox: closures run here, on the loop's
+   thread, so nothing else ever touches the loop's state); supervise (fall, stale devices,
+   servo error bits); behave (mode: idle, walk, ball following, head, safe); step the CPG;
+4. one SYNC_WRITE of goal positions (other writes only when something changed: torque, gains);
+5. publish one telemetry record to the ring; ping the systemd watchdog.
+
+Only this module knows about time. Faults never raise out of a cycle: they set fault bits and
+move the robot to a safe behaviour. Two things do end `run`: the port vanishing (PortGone: the
+daemon reopens it and starts again in a safe state) and a stop request (SIGTERM: walking stops,
+the robot crouches, `run` returns).
+"""
+
+from __future__ import annotations
+
+import gc
+import logging
+import math
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+from darwind.behaviour.ball_follow import BallFollowConfig, BallFollower
+from darwind.behaviour.fall import NONE as NOT_FALLEN, FallDetector, FallThresholds
+from darwind.behaviour.head import HeadConfig, HeadTracker, clamp
+from darwind.bus import Bus
+from darwind.cpg import Cpg
+from darwind.cpg.params import load_preset
+from darwind.mailbox import Inbox, Latest
+from darwind.robot.body import BodyIO
+from darwind.robot.joints import BY_NAME, CPG_TARGET_JOINTS
+from darwind.robot.postures import POSTURES
+from darwind.systemd_notify import Notifier
+from darwind.telemetry.record import EVENT_BITS, FAULT_BITS, MODES, N_VALUES, SLOTS
+from darwind.telemetry.ring import TelemetryRing
+from darwind.ticker import Ticker
+from darwind.vision.observation import Observation
+from protocol.errors import StatusError
+from protocol.packet import BROADCAST_ID
+from protocol.tables.mx28 import MX28
+
+log = logging.getLogger(__name__)
+
+TORQUE = MX28["torque_enable"]
+STOP_BITS = (StatusError.OVERLOAD | StatusError.OVERHEATING | StatusError.INPUT_VOLTAGE
+             | StatusError.ANGLE_LIMIT)
+MODE_CODE = {name: i for i, name in enumerate(MODES)}
+USER_MODES = ("idle", "walk", "ball_follow", "head_manual")
+
+
+class CommandError(ValueError):
+    """A command the loop cannot carry out in its present state; the message says why."""
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """How the loop runs and reacts (darwind.config fills it from the daemon's YAML)."""
+
+    rate_hz: float = 125.0
+    preset: str = "table2"
+    startup_move_s: float = 3.0          # the slow move to the offset posture (>= 2 s)
+    max_joint_speed_dps: float = 60.0    # and no joint faster than this on the way
+    stale_cycles: int = 10               # a device silent longer than this stops the walk
+    safe_state: str = "crouch"           # or "torque_off"
+    safe_move_s: float = 0.6             # time to reach the crouch in the safe state
+    shutdown_timeout_s: float = 8.0      # SIGTERM: longest wait for the walk to ramp down
+    low_voltage_v: float = 10.5          # battery below this is reported (not a stop)
+    fall: FallThresholds = field(default_factory=FallThresholds)
+    head: HeadConfig = field(default_factory=HeadConfig)
+    ball_follow: BallFollowConfig = field(default_factory=BallFollowConfig)
+
+
+@dataclass
+class Move:
+    """A timed, cosine-eased move of every joint from one posture to another."""
+
+    start: list[float]
+    end: list[float]
+    duration: float
+    t: float = 0.0
+
+    def step(self, dt: float, out: list[float]) -> bool:
+        """Write this cycle's posture into `out`; True once the move is complete."""
+        self.t += dt
+        s = 1.0 if self.t >= self.duration else 0.5 - 0.5 * math.cos(math.pi * self.t / self.duration)
+        for i, (a, b) in enumerate(zip(self.start, self.end)):
+            out[i] = a + (b - a) * s
+        return s >= 1.0
+
+
+class Loop:
+    """The 125 Hz loop around one bus, one body and one CPG."""
+
+    def __init__(self, bus: Bus, body: BodyIO, config: LoopConfig = LoopConfig(), *,
+                 inbox: Inbox | None = None, vision: Latest[Observation] | None = None,
+                 ring: TelemetryRing | None = None, notifier: Notifier | None = None,
+                 on_ready: Callable[[], None] | None = None) -> None:
+        self.bus = bus
+        self.body = body
+        self.config = config
+        self.inbox = inbox if inbox is not None else Inbox()
+        self.vision = vision if vision is not None else Latest()
+        self.ring = ring if ring is not None else TelemetryRing()
+        self.notifier = notifier if notifier is not None else Notifier({})
+        self.on_ready = on_ready
+        self.dt = 1.0 / config.rate_hz
+        self.cpg = Cpg(load_preset(config.preset))
+        self.preset = config.preset
+        self.fall = FallDetector(config.fall)
+        self.head = HeadTracker(config.head)
+        self.follower = BallFollower(config.ball_follow)
+        self.mode = "starting"
+        self.ready = False
+        self.faults = 0
+        self.fault_text: dict[str, str] = {}
+        self.torque = True
+        self.head_target = list(config.head.home_deg)
+        self.stop_requested = threading.Event()
+        self.ticker: Ticker | None = None
+        n = len(body.joints)
+        self.targets = [0.0] * n
+        self._slot = {j.id: k for k, j in enumerate(body.joints)}
+        self._cpg_slots = tuple(self._slot.get(j.id, -1) for j in CPG_TARGET_JOINTS)
+        self._head_slots = (self._slot.get(BY_NAME["head_pan"].id, -1),
+                            self._slot.get(BY_NAME["head_tilt"].id, -1))
+        self._rest = [POSTURES["crouch"][j.name] for j in body.joints]  # arms: walking angles
+        self._posture: list[float] | None = None   # a fixed posture overriding the CPG
+        self._move: Move | None = None
+        self._values: list[float] = [0.0] * N_VALUES
+        self._events = 0
+        self._cycle_cpu = 0.0
+        self._errors_seen: dict[int, int] = {}
+        self._after_start = "idle"          # the mode to take once standing
+        self._shutdown_deadline = 0.0
+
+    # ---- postures -----------------------------------------------------------------------------
+
+    def stance(self) -> list[float]:
+        """The standing posture: the CPG's offsets on the legs, the walking arms, head home."""
+        out = list(self._rest)
+        for slot, angle in zip(self._cpg_slots, self.cpg.offset_posture()):
+            if slot >= 0:
+                out[slot] = angle
+        pan, tilt = self._head_slots
+        if pan >= 0:
+            out[pan], out[tilt] = self.config.head.home_deg
+        return out
+
+    def move_to(self, end: list[float], min_duration: float) -> None:
+        """Start a slow move from the present targets to `end`, speed-limited."""
+        start = list(self.targets)
+        widest = max((abs(b - a) for a, b in zip(start, end)), default=0.0)
+        duration = max(min_duration, widest / self.config.max_joint_speed_dps, self.dt)
+        self._move = Move(start, list(end), duration)
+
+    def begin(self, measured: list[float]) -> None:
+        """Start-up: hold where the servos are, then move slowly to the standing posture."""
+        self.targets[:] = measured
+        self.mode = "starting"
+        self.move_to(self.stance(), self.config.startup_move_s)
+
+    # ---- the cycle ----------------------------------------------------------------------------
+
+    def run(self, max_cycles: int | None = None) -> str:
+        """Run cycles until a stop request (returns "stopped") or `max_cycles` ("done").
+
+        PortGone propagates: the daemon reopens the port. Any other exception also propagates,
+        after `safe_now` has tried to leave the robot safe.
+        """
+        gc.collect()
+        gc.freeze()        # everything built so far is immortal: collections stay short
+        gc.disable()       # and happen only when the loop chooses (idle time after a cycle)
+        self.ticker = ticker = Ticker(self.dt)
+        try:
+            cycles = 0
+            while True:
+                ticker.wait()
+                self.cycle()
+                cycles += 1
+                if self.stop_requested.is_set() and self._shutdown_step():
+                    return "stopped"
+                if max_cycles is not None and cycles >= max_cycles:
+                    return "done"
+                if gc.get_count()[0] > 5000 and ticker.deadline + self.dt - time.monotonic() > 0.004:
+                    gc.collect(0)
+        except KeyboardInterrupt:
+            raise
+        except BaseException:
+            self.safe_now()
+            raise
+        finally:
+            gc.enable()
+
+    def cycle(self) -> None:
+        """One cycle: read, think, write, publish."""
+        cpu0 = time.thread_time()
+        frame = self.body.decode(self.bus.bulk_read(self.body.request))
+        for pending in self.inbox.drain():
+            try:
+                pending.resolve(pending.command(self))
+            except Exception as exc:  # a bad command fails alone; the loop goes on
+                pending.fail(exc)
+        self._supervise(frame)
+        self._behave(frame)
+        if self.torque and not (self.mode == "safe" and self.config.safe_state == "torque_off"):
+            goals, held = self.body.encode(self.targets)
+            if held:
+                self._fault("servo_error", f"{held} joint targets were not finite; held")
+            self.bus.send(goals)
+        self._publish(frame, cpu0)
+        self.notifier.keepalive(time.monotonic())
+
+    # ---- supervision --------------------------------------------------------------------------
+
+    def _fault(self, name: str, text: str) -> None:
+        bit = FAULT_BITS[name]
+        if not self.faults & bit or self.fault_text.get(name) != text:
+            log.warning("fault %s: %s", name, text)
+            self.notifier.status(f"fault {name}: {text}")
+        self.faults |= bit
+        self.fault_text[name] = text
+
+    def _clear(self, name: str) -> None:
+        bit = FAULT_BITS[name]
+        if self.faults & bit:
+            self.faults &= ~bit
+            log.info("fault %s cleared", name)
+            self.fault_text.pop(name, None)
+
+    def _stop_walking(self, why: str) -> None:
+        if self.cpg.walking:
+            log.warning("walk stopped: %s", why)
+            self.cpg.stop()
+
+    def _supervise(self, frame: Any) -> None:
+        """Faults from this cycle's sensor frame, and the reactions DESIGN.md's Reliability asks."""
+        limit = self.config.stale_cycles
+        stale = [d for d, age in frame.age.items() if age > limit]
+        if stale:
+            self._fault("stale_device", "no answer for more than "
+                        f"{limit} cycles from device(s) {', '.join(map(str, sorted(stale)))}")
+            self._stop_walking("a device stopped answering")
+        elif self.faults & FAULT_BITS["stale_device"]:
+            self._clear("stale_device")
+        bad = {d: e for d, e in frame.errors.items() if e & STOP_BITS}
+        if bad:
+            if bad != self._errors_seen:
+                text = ", ".join(f"{d}: {StatusError(e).describe()}" for d, e in sorted(bad.items()))
+                self._fault("servo_error", text)
+            self._stop_walking("servo error bits")
+        elif self._errors_seen:
+            self._clear("servo_error")
+        self._errors_seen = bad
+        imu = frame.cm730
+        if imu is not None and frame.age.get(200, 0) == 0:
+            if self.fall.update(imu.accel_y_g, imu.accel_x_g) != NOT_FALLEN and self.mode != "safe":
+                self._fault("fall", f"fallen {self.fall.state}")
+                self.enter_safe(f"fall ({self.fall.state})")
+            if imu.battery_v < self.config.low_voltage_v:
+                self._fault("low_voltage", f"battery at {imu.battery_v:.1f} V")
+            elif self.faults & FAULT_BITS["low_voltage"]:
+                self._clear("low_voltage")
+
+    def enter_safe(self, why: str) -> None:
+        """The configured safe state at once: walking stopped, crouch or torque off."""
+        log.warning("safe state (%s): %s", self.config.safe_state, why)
+        self.cpg.stop()
+        self.cpg.reset()
+        self.mode = "safe"
+        self._posture = None
+        if self.config.safe_state == "torque_off":
+            self._torque(False)
+        else:
+            self.move_to(self._crouch(), self.config.safe_move_s)
+
+    def safe_now(self) -> None:
+        """Last resort when the loop is going down on an exception: one write, no waiting."""
+        try:
+            if self.config.safe_state == "torque_off":
+                self.bus.write(BROADCAST_ID, TORQUE.address, b"\x00")
+            else:
+                goals, _ = self.body.encode(self._crouch())
+                self.bus.send(goals)
+        except Exception as exc:  # the bus may be what failed; nothing more can be done here
+            log.error("could not put the robot in its safe state: %s", exc)
+
+    def _crouch(self) -> list[float]:
+        return list(self._rest)
+
+    def _torque(self, on: bool) -> None:
+        self.bus.write(BROADCAST_ID, TORQUE.address, b"\x01" if on else b"\x00")
+        self.torque = on
+
+    # ---- behaviour ----------------------------------------------------------------------------
+
+    def _behave(self, frame: Any) -> None:
+        dt = self.dt
+        targets = self.targets
+        if self._move is not None:
+            done = self._move.step(dt, targets)
+            if not done:
+                return
+            self._move = None
+            if self.mode == "starting":
+                self.mode = self._after_start
+                self._after_start = "idle"
+                if not self.ready:
+                    self.ready = True
+                    log.info("standing in the offset posture: ready")
+                    if self.on_ready is not None:
+                        self.on_ready()
+        if self.mode in ("safe", "starting"):
+            return
+        if self._posture is not None:
+            targets[:] = self._posture
+            return
+        mode = self.mode
+        if mode == "ball_follow":
+            obs = self.vision.take()
+            pan, tilt = self.head.step(obs, dt)
+            self.head_target[0], self.head_target[1] = pan, tilt
+            cmd = self.follower.step(obs, pan, tilt, dt)
+            self.cpg.set("A_compass", round(cmd.a_compass, 3))
+            self.cpg.set("A_turn", round(cmd.a_turn, 3))
+            if cmd.walk and not self.cpg.walking and not self.faults & _WALK_BLOCKERS:
+                self.cpg.start()
+            elif not cmd.walk and self.cpg.walking:
+                self.cpg.stop()
+        out = self.cpg.step(dt, frame.load(0), frame.load(1))
+        events = 0
+        for ev in out.events:
+            events |= EVENT_BITS[f"{ev.mechanism}_{ev.leg}"]
+        self._events = events
+        for slot, angle in zip(self._cpg_slots, out.targets):
+            if slot >= 0:
+                targets[slot] = angle
+        pan_slot, tilt_slot = self._head_slots
+        if pan_slot >= 0:
+            lim = self.config.head
+            targets[pan_slot] = clamp(self.head_target[0], *lim.pan_limits_deg)
+            targets[tilt_slot] = clamp(self.head_target[1], *lim.tilt_limits_deg)
+
+    def _shutdown_step(self) -> bool:
+        """SIGTERM: ramp the walk down, then crouch; True once the robot is safe."""
+        if self.mode == "safe" and self._move is None:
+            if self.config.safe_state == "torque_off" and self.torque:
+                self._torque(False)
+            return True
+        if self.mode == "safe":
+            return False
+        if self.cpg.walking:
+            self.cpg.stop()
+            self._shutdown_deadline = time.monotonic() + self.config.shutdown_timeout_s
+        if (self.mode == "starting" or self.cpg.stopped
+                or time.monotonic() > self._shutdown_deadline):
+            self.mode = "safe"
+            self._posture = None
+            self.move_to(self._crouch(), max(self.config.safe_move_s, 1.0))
+        return False
+
+    # ---- telemetry ----------------------------------------------------------------------------
+
+    def _publish(self, frame: Any, cpu0: float) -> None:
+        v = self._values
+        ticker = self.ticker
+        v[SLOTS["t"].start] = (ticker.deadline - ticker.start) if ticker else 0.0
+        v[SLOTS["cycle"].start] = ticker.cycle if ticker else 0
+        v[SLOTS["mode"].start] = MODE_CODE[self.mode]
+        v[SLOTS["walking"].start] = 1 if self.cpg.walking or not self.cpg.stopped else 0
+        v[SLOTS["phase"]] = self.cpg.phases
+        v[SLOTS["target"]] = _pad20(self.targets, self.body.ids)
+        v[SLOTS["measured"]] = _pad20(frame.measured, self.body.ids)
+        v[SLOTS["stale"].start] = frame.stale_mask
+        cells = []
+        loads = []
+        cop = []
+        for foot in frame.feet:
+            if foot is None:
+                cells += (0.0, 0.0, 0.0, 0.0)
+                loads.append(0.0)
+                cop += (math.nan, math.nan)
+            else:
+                cells += foot.cells_n
+                loads.append(foot.total_n)
+                cop += (math.nan if foot.cop_x_mm is None else foot.cop_x_mm,
+                        math.nan if foot.cop_y_mm is None else foot.cop_y_mm)
+        v[SLOTS["fsr"]] = cells
+        v[SLOTS["load"]] = loads
+        v[SLOTS["cop"]] = cop
+        imu = frame.cm730
+        if imu is not None:
+            v[SLOTS["gyro"]] = (imu.gyro_x_dps, imu.gyro_y_dps, imu.gyro_z_dps)
+            v[SLOTS["accel"]] = (imu.accel_x_g, imu.accel_y_g, imu.accel_z_g)
+            v[SLOTS["voltage"].start] = imu.battery_v
+        v[SLOTS["events"].start] = self._events
+        v[SLOTS["faults"].start] = self.faults
+        v[SLOTS["lateness_us"].start] = ticker.lateness * 1e6 if ticker else 0.0
+        v[SLOTS["compass"].start] = float(self.cpg.get("A_compass"))
+        v[SLOTS["turn"].start] = float(self.cpg.get("A_turn"))
+        v[SLOTS["head"]] = self.head_target
+        self._events = 0
+        v[SLOTS["cpu_us"].start] = (time.thread_time() - cpu0) * 1e6
+        self.ring.push(v)
+
+    # ---- commands (run on the loop's thread through the inbox) --------------------------------
+
+    def status(self) -> dict[str, Any]:
+        """The state a person or a script asks for with `status`."""
+        t = self.ticker
+        return {
+            "mode": self.mode,
+            "ready": self.ready,
+            "walking": self.cpg.walking,
+            "stopped": self.cpg.stopped,
+            "preset": self.preset,
+            "torque": self.torque,
+            "phases": list(self.cpg.phases),
+            "command": {"A_compass": self.cpg.get("A_compass"), "A_turn": self.cpg.get("A_turn"),
+                        "omega": self.cpg.get("omega")},
+            "head": list(self.head_target),
+            "feet_n": [round(self.body.frame.load(0), 2), round(self.body.frame.load(1), 2)],
+            "faults": dict(self.fault_text),
+            "cycles": t.cycle if t else 0,
+            "overruns": t.overruns if t else 0,
+            "skipped": t.skipped if t else 0,
+            "lateness_ms": round(t.lateness * 1e3, 3) if t else 0.0,
+        }
+
+    def walk_start(self) -> dict[str, Any]:
+        """Start walking in walk/head_manual mode (idle switches to walk)."""
+        if self.mode in ("safe", "starting"):
+            raise CommandError(f"cannot walk in mode {self.mode!r}: "
+                               + ("wait until the robot stands (status: ready)" if
+                                  self.mode == "starting" else "set mode idle first to stand up"))
+        blocking = self.faults & _WALK_BLOCKERS
+        if blocking:
+            raise CommandError("cannot walk while faults are active: "
+                               + "; ".join(f"{k}: {v}" for k, v in self.fault_text.items()))
+        if self.mode == "idle":
+            self.mode = "walk"
+        self._posture = None
+        self.cpg.start()
+        return {"walking": True, "mode": self.mode}
+
+    def walk_stop(self) -> dict[str, Any]:
+        """Stop walking: amplitudes ramp down, the legs settle on their offsets."""
+        self.cpg.stop()
+        return {"walking": False}
+
+    def walk_set(self, values: dict[str, Any]) -> dict[str, Any]:
+        """Set CPG parameters (validated by the CPG's own specs); takes effect this cycle."""
+        for name, value in values.items():
+            self.cpg.set(name, value)
+        return {name: self.cpg.get(name) for name in values}
+
+    def gait_preset(self, name: str) -> dict[str, Any]:
+        """Load one of the paper's parameter tables; amplitudes ramp, targets stay continuous."""
+        values = load_preset(name, self.cpg.specs)
+        for key, value in values.items():
+            self.cpg.set(key, value)
+        self.preset = name
+        return {"preset": name}
+
+    def set_mode(self, mode: str) -> dict[str, Any]:
+        """Switch behaviour mode; leaving the safe state stands the robot up again slowly."""
+        if mode not in USER_MODES:
+            raise CommandError(f"unknown mode {mode!r}; modes: {', '.join(USER_MODES)}")
+        if self.mode == "safe":
+            if self.faults & FAULT_BITS["fall"]:
+                self._clear("fall")
+                self.fall.reset()
+            self._clear("estop")
+            if not self.torque:
+                self.targets[:] = self.body.frame.measured
+                self._torque(True)
+            self.cpg.reset()
+            self.mode = "starting"
+            self._posture = None
+            self.move_to(self.stance(), self.config.startup_move_s)
+            self._after_start = mode
+            return {"mode": "starting", "then": mode}
+        if self.mode == "starting":
+            raise CommandError("the robot is still standing up; try again when status says ready")
+        if mode == "idle":
+            self.cpg.stop()
+        if mode == "ball_follow":
+            self.head = HeadTracker(self.config.head, pan_deg=self.head_target[0],
+                                    tilt_deg=self.head_target[1])
+            self.follower = BallFollower(self.config.ball_follow)
+        if self.mode == "ball_follow" and mode != "ball_follow":
+            self.cpg.set("A_turn", 0.0)
+        self.mode = mode
+        self.notifier.status(f"mode {mode}")
+        return {"mode": mode}
+
+    def set_head(self, pan: float | None, tilt: float | None) -> dict[str, Any]:
+        """Head target (deg, clamped to the head limits); not while ball following drives it."""
+        if self.mode == "ball_follow":
+            raise CommandError("ball following drives the head; set mode head_manual or walk first")
+        lim = self.config.head
+        if pan is not None:
+            self.head_target[0] = clamp(pan, *lim.pan_limits_deg)
+        if tilt is not None:
+            self.head_target[1] = clamp(tilt, *lim.tilt_limits_deg)
+        return {"pan": self.head_target[0], "tilt": self.head_target[1]}
+
+    def set_torque(self, on: bool) -> dict[str, Any]:
+        """Torque on (the robot holds where it is, then stands) or off (limp: it will fall)."""
+        if on == self.torque:
+            return {"torque": on}
+        if not on:
+            self.cpg.stop()
+            self.cpg.reset()
+            self._torque(False)
+            self.mode = "safe"
+            self._move = None
+            return {"torque": False, "mode": "safe"}
+        self.targets[:] = self.body.frame.measured
+        self._torque(True)
+        return {"torque": True, "mode": self.mode}
+
+    def set_posture(self, name: str) -> dict[str, Any]:
+        """Hold a named posture (walking stops), or "stance" to go back to the CPG's."""
+        if self.mode in ("safe", "starting"):
+            raise CommandError(f"not in mode {self.mode!r}")
+        self.cpg.stop()
+        if name == "stance":
+            self._posture = None
+            self.move_to(self.stance(), 1.5)
+            return {"posture": "stance"}
+        if name not in POSTURES:
+            raise CommandError(f"unknown posture {name!r}; known: stance, {', '.join(POSTURES)}")
+        pose = [POSTURES[name][j.name] for j in self.body.joints]
+        self.move_to(pose, 1.5)
+        self._posture = pose
+        return {"posture": name}
+
+    def estop(self) -> dict[str, Any]:
+        """Emergency stop: the safe state at once."""
+        self._fault("estop", "emergency stop requested")
+        self.enter_safe("estop")
+        return {"mode": "safe", "safe_state": self.config.safe_state}
+
+
+_WALK_BLOCKERS = FAULT_BITS["fall"] | FAULT_BITS["stale_device"] | FAULT_BITS["servo_error"] \
+    | FAULT_BITS["estop"]
+
+
+def _pad20(values: list[float], ids: tuple[int, ...]) -> list[float]:
+    if len(ids) == 20:
+        return values
+    out = [math.nan] * 20
+    for v, i in zip(values, ids):
+        out[i - 1] = v
+    return out
+

@@ -1,0 +1,1 @@
+"""Telemetry: one fixed-size record per cycle, a ring buffer, a recorder and plots."""
