@@ -1,0 +1,64 @@
+"""Named whole-body postures in joint space (degrees, darwind.robot.joints conventions).
+
+- ``init``: the ROBOTIS offset-tuner calibration pose (FW ``offset_tuner/cmd_process.cpp``
+  InitPose, reference §4), given there as raw goals before offsets; stand the robot in it to
+  tune offsets, as with ROBOTIS's tool.
+- ``crouch``: the safe state's posture: knees bent 80 deg with the soles flat
+  (ankle_pitch = hip_pitch + knee) and the trunk upright, legs straight in the frontal plane,
+  arms at the ROBOTIS Walking module's fixed walking angles (reference §4), head level. Thigh
+  and calf (93 mm each) at 40 deg put the hips 44 mm lower than straight legs, right above the
+  ankles.
+"""
+
+from __future__ import annotations
+
+from types import MappingProxyType
+from typing import Mapping
+
+from darwind.robot.joints import BY_ID, BY_NAME, JOINTS, Joint
+from protocol.tables.mx28 import CENTRE, DEG_PER_COUNT
+
+
+def _from_servo_counts(raw: Mapping[int, int]) -> dict[str, float]:
+    """Joint-space degrees of a pose given as ROBOTIS raw goals (without offsets) per ID."""
+    return {BY_ID[i].name: (c - CENTRE) * DEG_PER_COUNT * BY_ID[i].direction
+            for i, c in raw.items()}
+
+
+# Offset-tuner InitPose, raw goals by ID (reference §4).
+_INIT_POSE_COUNTS = {1: 1480, 2: 2610, 3: 1747, 4: 2343, 5: 2147, 6: 1944, 7: 2047, 8: 2047,
+                     9: 2047, 10: 2047, 11: 2013, 12: 2080, 13: 2047, 14: 2047, 15: 2063,
+                     16: 2030, 17: 2047, 18: 2047, 19: 2047, 20: 2170}
+
+# Walking's fixed arm angles in servo degrees, right / left (reference §4), in joint space.
+_WALKING_ARMS = {"shoulder_pitch": (-48.345, 41.313), "shoulder_roll": (-17.873, 17.580),
+                 "elbow": (29.300, -29.593)}
+
+_CROUCH_LEGS = {"hip_yaw": 0.0, "hip_roll": 0.0, "hip_pitch": -40.0, "knee": 80.0,
+                "ankle_pitch": 40.0, "ankle_roll": 0.0}
+
+
+def _crouch() -> dict[str, float]:
+    pose: dict[str, float] = {"head_pan": 0.0, "head_tilt": 0.0}
+    for prefix, side in (("r_", 0), ("l_", 1)):
+        for name, angle in _CROUCH_LEGS.items():
+            pose[prefix + name] = angle
+        for name, angles in _WALKING_ARMS.items():
+            joint = BY_NAME[prefix + name]
+            pose[joint.name] = angles[side] * joint.direction
+    return pose
+
+
+POSTURES: Mapping[str, Mapping[str, float]] = MappingProxyType({
+    "init": MappingProxyType(_from_servo_counts(_INIT_POSE_COUNTS)),
+    "crouch": MappingProxyType(_crouch()),
+})
+
+
+def posture(name: str, joints: tuple[Joint, ...] = JOINTS) -> list[float]:
+    """Posture `name` as a joint-space vector in the order of `joints` (ServoMap's order)."""
+    try:
+        pose = POSTURES[name]
+    except KeyError:
+        raise KeyError(f"no posture {name!r}; known: {', '.join(POSTURES)}") from None
+    return [pose[j.name] for j in joints]
