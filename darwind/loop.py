@@ -112,6 +112,7 @@ class Loop:
         self.dt = 1.0 / config.rate_hz
         self.cpg = Cpg(load_preset(config.preset))
         self.preset = config.preset
+        self._contact_from(body.calibration)
         self.fall = FallDetector(config.fall)
         self.head = HeadTracker(config.head)
         self.follower = BallFollower(config.ball_follow)
@@ -138,6 +139,18 @@ class Loop:
         self._errors_seen: dict[int, int] = {}
         self._after_start = "idle"          # the mode to take once standing
         self._shutdown_deadline = 0.0
+
+    def _contact_from(self, calibration: Any) -> None:
+        """Phase regulation's foot-contact levels come from the FSR calibration."""
+        fsr = calibration.fsr
+        self.cpg.set("load_threshold_L", fsr.left.load_threshold_n)
+        self.cpg.set("load_threshold_R", fsr.right.load_threshold_n)
+        self.cpg.set("load_hysteresis", fsr.load_hysteresis_n)
+
+    def apply_calibration(self, calibration: Any) -> None:
+        """A new calibration from the next cycle on: offsets, sensor scales, contact levels."""
+        self.body.calibrate(calibration)
+        self._contact_from(calibration)
 
     # ---- postures -----------------------------------------------------------------------------
 

@@ -118,7 +118,7 @@ def handlers_for(daemon: Daemon) -> dict[str, Callable[[dict[str, Any]], Any]]:
             raise RpcError(COMMAND_FAILED, str(exc)) from None
 
         def apply(lp: Loop) -> dict[str, Any]:
-            lp.body.calibrate(calibration)
+            lp.apply_calibration(calibration)
             daemon.calibration = calibration
             return {"file": daemon.args.calibration or "calibration/default.yaml"}
         return on_loop(apply)

@@ -23,6 +23,7 @@ import dataclasses
 import difflib
 import itertools
 import os
+import sys
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -32,7 +33,15 @@ import yaml
 
 from darwind.robot import joints as joint_table
 
-DEFAULT_PATH = Path(__file__).resolve().parents[2] / "calibration" / "default.yaml"
+def _default_path() -> Path:
+    """calibration/default.yaml: beside the package in a source tree or an editable install,
+    under <prefix>/share/darwind/ where `pip install .` puts it (pyproject's data-files)."""
+    here = Path(__file__).resolve().parents[2] / "calibration" / "default.yaml"
+    installed = Path(sys.prefix) / "share" / "darwind" / "calibration" / "default.yaml"
+    return here if here.exists() or not installed.exists() else installed
+
+
+DEFAULT_PATH = _default_path()
 
 KeyPath = tuple  # a key path inside the YAML tree, e.g. ("fsr", "right", "load_threshold_n")
 
