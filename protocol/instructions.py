@@ -6,6 +6,7 @@ SYNC_WRITE for a fixed set of servos: it keeps a template and rewrites only the 
 
 from __future__ import annotations
 
+import struct
 from typing import Iterable, Sequence
 
 from protocol.errors import PacketError
@@ -118,10 +119,12 @@ class SyncWriteEncoder:
     """SYNC_WRITE of little-endian words for a fixed list of IDs, rebuilt in place each call.
 
     Every 8 ms the daemon writes 20 goal positions: only the values and the checksum change,
-    so the frame is a template and encode() touches only those bytes.
+    so the frame is a template; encode() packs the values in one struct call, scatters their
+    bytes into the template with slice assignments and adds their byte sum to the checksum.
+    A value outside 0..65535 raises PacketError instead of wrapping into a wrong position.
     """
 
-    __slots__ = ("ids", "address", "words", "_frame", "_offsets", "_base_sum")
+    __slots__ = ("ids", "address", "words", "_frame", "_pack", "_slots", "_base_sum")
 
     def __init__(self, address: int, ids: Sequence[int], words: int = 1) -> None:
         width = 2 * words
@@ -129,24 +132,24 @@ class SyncWriteEncoder:
         self.address = address
         self.words = words
         template = sync_write(address, [(i, bytes(width)) for i in self.ids])
+        n = len(self.ids)
+        stride = width + 1
         self._frame = bytearray(template)
-        self._offsets = tuple(7 + k * (width + 1) + 1 for k in range(len(self.ids)))
+        self._pack = struct.Struct(f"<{n * words}H").pack
+        # byte j of every servo's data block <- every width-th byte of the packed values
+        self._slots = tuple((slice(8 + j, 8 + j + stride * n, stride), slice(j, None, width))
+                            for j in range(width))
         self._base_sum = sum(template[2:-1])
 
     def encode(self, values: Sequence[int]) -> bytes:
         """The frame for `values` (one int 0..65535 per ID and word, in ID order)."""
+        try:
+            packed = self._pack(*values)
+        except struct.error as exc:
+            raise PacketError(f"sync write values: {exc}; give {len(self.ids) * self.words} "
+                              "ints in 0..65535, one per ID and word") from None
         frame = self._frame
-        total = self._base_sum
-        words = self.words
-        k = 0
-        for off in self._offsets:
-            for w in range(words):
-                v = values[k]
-                k += 1
-                lo = v & 0xFF
-                hi = (v >> 8) & 0xFF
-                frame[off + 2 * w] = lo
-                frame[off + 2 * w + 1] = hi
-                total += lo + hi
-        frame[-1] = ~total & 0xFF
+        for dst, src in self._slots:
+            frame[dst] = packed[src]
+        frame[-1] = ~(self._base_sum + sum(packed)) & 0xFF
         return bytes(frame)
