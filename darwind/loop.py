@@ -48,8 +48,9 @@ from protocol.tables.mx28 import MX28
 log = logging.getLogger(__name__)
 
 TORQUE = MX28["torque_enable"]
-STOP_BITS = (StatusError.OVERLOAD | StatusError.OVERHEATING | StatusError.INPUT_VOLTAGE
-             | StatusError.ANGLE_LIMIT)
+# A plain int: `int & IntFlag` goes through enum's Python-level operators (µs per servo).
+STOP_BITS = int(StatusError.OVERLOAD | StatusError.OVERHEATING | StatusError.INPUT_VOLTAGE
+                | StatusError.ANGLE_LIMIT)
 MODE_CODE = {name: i for i, name in enumerate(MODES)}
 USER_MODES = ("idle", "walk", "ball_follow", "head_manual")
 

@@ -126,6 +126,8 @@ class Bus:
         self.totals = BusStats()
         self._lock = threading.Lock()
         self._tx_idle_at = 0.0   # monotonic time when the bytes written so far leave the wire
+        self._settle_port: Any = None   # the port _settle last looked at, and whether it can
+        self._settles = False           # (it has a file descriptor: a tty or pty)
 
     # ---- timing -------------------------------------------------------------------------------
 
@@ -321,6 +323,31 @@ class Bus:
         items += parser.flush()
         return items, raw
 
+    def _settle(self, port: Any, deadline: float) -> None:
+        """Before a long read: sleep until the replies should all be in, then read once.
+
+        A bulk read's replies trickle in over ~3 ms; blocking in read() wakes the process for
+        every chunk (a dozen wake-ups a cycle on a pty, each costing tens of µs of CPU). On a port
+        with a file descriptor (a tty: what the robot has) the bus instead sleeps until the
+        wire time has passed and then waits at most the latency margin. The timeout is then
+        nearly always the same value, so pyserial does not re-run tcsetattr every cycle.
+        """
+        if port is not self._settle_port:
+            self._settle_port = port
+            try:
+                port.fileno()
+                self._settles = True
+            except (AttributeError, OSError, ValueError):
+                self._settles = False
+        now = time.monotonic()
+        if self._settles and deadline - self.latency - now > 0.0005:
+            time.sleep(deadline - self.latency - now)
+            timeout = self.latency
+        else:
+            timeout = max(0.0, deadline - now)
+        if port.timeout != timeout:
+            port.timeout = timeout
+
     def _port_failed(self, exc: BaseException, what: str, device_id: int | None) -> BusError:
         self.totals.port_errors += 1
         target = "broadcast" if device_id is None else f"device {device_id}"
@@ -370,7 +397,7 @@ class Bus:
                 start = time.monotonic()
                 deadline = self._deadline(start, len(request.frame), total, len(request.ids))
                 self._write(request.frame)
-                port.timeout = max(0.0, deadline - time.monotonic())
+                self._settle(port, deadline)
                 buf = port.read(total)
                 fast = request.decode_fast(buf)
                 if fast is None:
