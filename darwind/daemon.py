@@ -41,6 +41,7 @@ log = logging.getLogger("darwind")
 
 SIM_URL = "dxlsim://"
 REOPEN_INTERVAL_S = 1.0
+THREAD_STACK_BYTES = 512 * 1024  # the socket server, recorder and reader threads need little
 EXIT_OK, EXIT_FAILURE, EXIT_CONFIG, EXIT_STARTUP = 0, 1, 2, 3
 
 
@@ -54,8 +55,18 @@ def enable_realtime(priority: int) -> None:
         notes.append(f"no SCHED_FIFO ({exc.strerror or exc}; grant LimitRTPRIO or run the "
                      "systemd unit)")
     libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
-    mcl_current, mcl_future = 1, 2
-    if libc.mlockall(mcl_current | mcl_future) == 0:
+    # Locked memory is resident memory: keep what threads reserve small before locking it.
+    # glibc gives each thread a malloc arena of up to 64 MB and each thread an 8 MB stack;
+    # with MCL_FUTURE every page of those would be faulted in and pinned.
+    m_arena_max = -8
+    libc.mallopt(m_arena_max, 2)
+    threading.stack_size(THREAD_STACK_BYTES)
+    # MCL_ONFAULT (Linux >= 4.4): pin each page once it is touched instead of faulting in
+    # every page of every mapped library up front (numpy's BLAS alone is tens of MB).
+    mcl_current, mcl_future, mcl_onfault = 1, 2, 4
+    if libc.mlockall(mcl_current | mcl_future | mcl_onfault) == 0:
+        notes.append("memory locked as touched")
+    elif libc.mlockall(mcl_current | mcl_future) == 0:
         notes.append("memory locked")
     else:
         notes.append(f"memory not locked ({os.strerror(ctypes.get_errno())}; raise "

@@ -415,6 +415,7 @@ class Loop:
         v[SLOTS["events"].start] = self._events
         v[SLOTS["faults"].start] = self.faults
         v[SLOTS["lateness_us"].start] = ticker.lateness * 1e6 if ticker else 0.0
+        v[SLOTS["overruns"].start] = ticker.overruns if ticker else 0
         v[SLOTS["compass"].start] = float(self.cpg.get("A_compass"))
         v[SLOTS["turn"].start] = float(self.cpg.get("A_turn"))
         v[SLOTS["head"]] = self.head_target
@@ -444,6 +445,9 @@ class Loop:
             "overruns": t.overruns if t else 0,
             "skipped": t.skipped if t else 0,
             "lateness_ms": round(t.lateness * 1e3, 3) if t else 0.0,
+            "bus": {"tx_bytes": self.bus.totals.tx_bytes, "rx_bytes": self.bus.totals.rx_bytes,
+                    "port_errors": self.bus.totals.port_errors,
+                    "demotions": self.bus.totals.demotions},
         }
 
     def walk_start(self) -> dict[str, Any]:

@@ -92,6 +92,8 @@ class BusStats:
     stray: int = 0             # valid packets from IDs nobody asked
     port_errors: int = 0       # exceptions raised by the port
     demotions: int = 0         # silent devices moved to the end of a bulk-read chain
+    tx_bytes: int = 0          # bytes written to the port
+    rx_bytes: int = 0          # bytes read from the port
 
 
 @dataclass(frozen=True, slots=True)
@@ -240,6 +242,7 @@ class Bus:
                 self._write(frame)
                 port.timeout = max(0.0, deadline - time.monotonic())
                 buf = port.read(expected)
+                self.totals.rx_bytes += len(buf)
                 if (len(buf) == expected and buf[0] == 0xFF and buf[1] == 0xFF
                         and buf[2] == device_id and buf[3] == length + 2
                         and not buf[4] & 0x80 and sum(buf[2:]) & 0xFF == 0xFF):
@@ -319,6 +322,7 @@ class Bus:
             if not chunk:
                 break      # the port's timeout ran out: a pyserial read only returns short then
             raw += chunk
+            self.totals.rx_bytes += len(chunk)
             new = parser.feed(chunk)
         items += parser.flush()
         return items, raw
@@ -355,6 +359,7 @@ class Bus:
 
     def _write(self, frame: bytes) -> None:
         n = self.port.write(frame)
+        self.totals.tx_bytes += len(frame)
         if n is not None and n != len(frame):
             raise BusError(f"the port took {n} of {len(frame)} bytes")
 
@@ -399,6 +404,7 @@ class Bus:
                 self._write(request.frame)
                 self._settle(port, deadline)
                 buf = port.read(total)
+                self.totals.rx_bytes += len(buf)
                 fast = request.decode_fast(buf)
                 if fast is None:
                     items, _ = self._collect(request.parser(), buf, request.ids, total, deadline)

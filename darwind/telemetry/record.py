@@ -21,6 +21,7 @@ are joint-space degrees (darwind.robot.joints); feet are ordered left, right.
     events         u2        phase-regulation triggers this cycle (EVENT_BITS)
     faults         u4        active faults (FAULT_BITS)
     lateness_us    f4        wake-up time minus deadline
+    overruns       u4        cycles so far that found their deadline already passed
     cpu_us         f4        CPU time of this cycle, excluding waiting on the wire
     compass        f4        commanded A_compass (deg)
     turn           f4        commanded A_turn (deg)
@@ -55,6 +56,7 @@ FIELDS: tuple[tuple[str, str, int], ...] = (
     ("events", "u2", 1),
     ("faults", "u4", 1),
     ("lateness_us", "f4", 1),
+    ("overruns", "u4", 1),
     ("cpu_us", "f4", 1),
     ("compass", "f4", 1),
     ("turn", "f4", 1),

@@ -21,7 +21,7 @@ from darwind.telemetry.ring import TelemetryRing
 log = logging.getLogger(__name__)
 
 _MAGIC = b"\x93NUMPY\x01\x00"
-_HEADER_LEN = 512  # total header bytes including magic; room for any count
+_HEADER_LEN = 1024  # total header bytes including magic (a multiple of 64); room for any count
 
 
 def _header(count: int) -> bytes:
