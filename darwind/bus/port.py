@@ -26,7 +26,6 @@ import serial
 
 log = logging.getLogger(__name__)
 
-URL_HANDLERS = "darwind.sim.urlhandler"
 UDEV_RULE = "systemd/99-darwind-cm730.rules"
 ASYNC_LOW_LATENCY = 1 << 13
 TIOCGSERIAL = getattr(termios, "TIOCGSERIAL", 0x541E)
@@ -120,17 +119,12 @@ def check_latency_timer(device: str, sysfs_root: str = "/sys") -> int | None:
     return value
 
 
-def register_url_handlers() -> None:
-    """Let serial_for_url find darwind's URL handlers (dxlsim://); idempotent."""
-    if URL_HANDLERS not in serial.protocol_handler_packages:
-        serial.protocol_handler_packages.append(URL_HANDLERS)
-
-
 def open_port(path_or_url: str, baudrate: int = 1_000_000, *, exclusive: bool = True,
               low_latency: bool = True, sysfs_root: str = "/sys", **kwargs: Any) -> Any:
     """Open the bus port: a tty path (exclusive, low latency, latency timer checked) or a URL."""
     if "://" in path_or_url:
-        register_url_handlers()
+        from darwind.sim import register_url_handler  # dxlsim:// (the simulated robot)
+        register_url_handler()
         return serial.serial_for_url(path_or_url, baudrate=baudrate, **kwargs)
     port = serial.Serial(path_or_url, baudrate, exclusive=exclusive, **kwargs)
     try:

@@ -9,6 +9,8 @@ import struct
 import pytest
 import serial
 
+from darwind.sim import URL_HANDLER_PACKAGE
+
 from darwind.bus import port as port_module
 from darwind.bus.port import (ASYNC_LOW_LATENCY, TIOCGSERIAL, TIOCSSERIAL, UDEV_RULE,
                               check_latency_timer, latency_timer_path, open_port,
@@ -101,7 +103,7 @@ def test_open_port_checks_the_latency_timer_of_the_real_device(pty, tmp_path, ca
 def test_urls_go_to_serial_for_url_with_darwinds_handlers_registered():
     port = open_port("loop://", baudrate=57_600)
     try:
-        assert port_module.URL_HANDLERS in serial.protocol_handler_packages
+        assert URL_HANDLER_PACKAGE in serial.protocol_handler_packages
         assert port.baudrate == 57_600
         port.write(b"\x55")
         port.timeout = 1
@@ -109,7 +111,7 @@ def test_urls_go_to_serial_for_url_with_darwinds_handlers_registered():
     finally:
         port.close()
     open_port("loop://").close()
-    assert serial.protocol_handler_packages.count(port_module.URL_HANDLERS) == 1
+    assert serial.protocol_handler_packages.count(URL_HANDLER_PACKAGE) == 1
 
 
 @pytest.mark.parametrize("pointer, size", [(4, 60), (8, 72)], ids=["i386", "x86_64"])

@@ -1,0 +1,300 @@
+"""What the simulated robot is and which faults it injects: dataclasses, and one option grammar.
+
+The same options configure the robot from Python (`SimConfig`, `Faults`), from a pyserial URL's
+query string (``dxlsim://?seed=1&drop=7:0.5``) and from ``darwind sim-bus`` (``--drop 7:0.5``):
+`OPTIONS` is the one table of names, syntax and help, and `apply_option` the one parser.
+
+Per-device options name a device by its robot ID (servos 1-20, FSR 111/112, CM-730 200) or ``*``
+for every device; the ID is the device's place on the robot, so a fault follows the physical
+device even if its ID register is rewritten. Times in windows are seconds of simulated time since
+the robot was created (``vanish=9@1.5-3`` = gone from 1.5 s to 3 s; ``vanish=9`` = gone for good).
+Several values go in one option separated by commas, or by repeating the option.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+from dataclasses import dataclass, field
+from typing import Callable, Iterable, Mapping
+
+from protocol.errors import StatusError
+from protocol.tables.mx28 import mx28_table
+
+ALL = -1  # per-device maps: the entry for every device ("*")
+
+
+@dataclass(slots=True)
+class Rate:
+    """How often a per-reply fault fires: with a probability per reply, or on every Nth reply."""
+
+    probability: float = 0.0
+    every: int = 0
+
+    def fires(self, count: int, rng: random.Random) -> bool:
+        """Whether the fault hits the `count`-th reply (1-based) of its device."""
+        if self.every:
+            return count % self.every == 0
+        return rng.random() < self.probability
+
+
+@dataclass(slots=True)
+class Window:
+    """A span of simulated time [start, end) in seconds since the robot was created."""
+
+    start: float = 0.0
+    end: float = math.inf
+
+    def __contains__(self, t: float) -> bool:
+        return self.start <= t < self.end
+
+
+@dataclass(slots=True)
+class Faults:
+    """Fault injection, by device (robot ID or ALL); mutable while the robot runs."""
+
+    drop: dict[int, Rate] = field(default_factory=dict)       # reply not sent
+    corrupt: dict[int, Rate] = field(default_factory=dict)    # one reply byte flipped
+    delay_us: float = 0.0                                     # before every reply
+    delay: dict[int, float] = field(default_factory=dict)     # extra µs before this device's
+    errors: dict[int, int] = field(default_factory=dict)      # status bits raised (StatusError)
+    vanish: dict[int, list[Window]] = field(default_factory=dict)  # off the bus
+    unplug: list[Window] = field(default_factory=list)        # the whole port gone (USB unplug)
+
+    def vanished(self, robot_id: int, t: float) -> bool:
+        """Whether the device is off the bus at `t` seconds after the robot started."""
+        return any(t in w for key in (robot_id, ALL) for w in self.vanish.get(key, ()))
+
+    def unplugged(self, t: float) -> bool:
+        """Whether the port is gone at `t` seconds after the robot started."""
+        return any(t in w for w in self.unplug)
+
+    def next_unplug_edge(self, t: float) -> float:
+        """The first window start or end after `t` (inf if none), so a server can wake for it."""
+        edges = [e for w in self.unplug for e in (w.start, w.end) if e > t]
+        return min(edges, default=math.inf)
+
+    def error_bits(self, robot_id: int) -> int:
+        """Injected status bits for the device."""
+        return self.errors.get(robot_id, 0) | self.errors.get(ALL, 0)
+
+    def delay_s(self, robot_id: int) -> float:
+        """Injected delay before the device's reply, in seconds."""
+        return (self.delay_us + self.delay.get(robot_id, 0.0) + self.delay.get(ALL, 0.0)) * 1e-6
+
+
+@dataclass(slots=True)
+class SimConfig:
+    """The simulated DARwIn-OP: its devices' settings, its noise, and its faults."""
+
+    seed: int = 0
+    power: bool = False          # start with CM-730 DXL power on and the servos booted
+    firmware: dict[int, int] = field(default_factory=dict)  # servo ID -> MX-28 firmware (30)
+    voltage: float = 12.0        # supply, V (the servos and boards all see it)
+    imu_noise: float = 1.0       # standard deviation of gyro and accel readings, counts
+    fsr_noise: float = 20.0      # standard deviation of each FSR cell, mN
+    boot_s: float = 0.15         # from DXL power on until servos and FSRs answer
+    faults: Faults = field(default_factory=Faults)
+
+
+# --- parsing -------------------------------------------------------------------------------
+
+def _device(text: str) -> int:
+    text = text.strip()
+    if text == "*":
+        return ALL
+    value = int(text, 0)
+    if not 0 <= value <= 253:
+        raise ValueError(f"device ID {value} is out of range 0..253 (or * for every device)")
+    return value
+
+
+def _split(text: str, what: str) -> tuple[str, str]:
+    key, sep, value = text.partition(":")
+    if not sep or not value:
+        raise ValueError(f"expected ID:{what}, got {text!r}")
+    return key, value
+
+
+def _rate(text: str) -> Rate:
+    if text.startswith("1/"):
+        every = int(text[2:])
+        if every < 1:
+            raise ValueError(f"every-Nth rate needs N >= 1, got {text!r}")
+        return Rate(every=every)
+    p = float(text)
+    if not 0.0 <= p <= 1.0:
+        raise ValueError(f"probability {p} is outside 0..1")
+    return Rate(probability=p)
+
+
+def _window(text: str) -> Window:
+    start, sep, end = text.partition("-")
+    window = Window(float(start) if start else 0.0, float(end) if sep and end else math.inf)
+    if window.end <= window.start:
+        raise ValueError(f"window {text!r} ends before it starts")
+    return window
+
+
+def _bits(text: str) -> int:
+    bits = 0
+    for word in text.replace("+", "|").replace(" ", "|").split("|"):
+        if not word:
+            continue
+        if word[0].isdigit():
+            bits |= int(word, 0)
+            continue
+        try:
+            bits |= StatusError[word.upper()]
+        except KeyError:
+            raise ValueError(f"unknown status bit {word!r}; known: "
+                             f"{', '.join(b.name for b in StatusError)}") from None
+    if not 0 < bits < 0x80:
+        raise ValueError(f"status bits {text!r} must set some of bits 0..6")
+    return bits
+
+
+def _on_off(text: str) -> bool:
+    word = text.strip().lower()
+    if word in ("1", "on", "yes", "true"):
+        return True
+    if word in ("0", "off", "no", "false"):
+        return False
+    raise ValueError(f"expected on or off, got {text!r}")
+
+
+def _set_drop(c: SimConfig, v: str) -> None:
+    key, rate = _split(v, "RATE")
+    c.faults.drop[_device(key)] = _rate(rate)
+
+
+def _set_corrupt(c: SimConfig, v: str) -> None:
+    key, rate = _split(v, "RATE")
+    c.faults.corrupt[_device(key)] = _rate(rate)
+
+
+def _set_delay(c: SimConfig, v: str) -> None:
+    key, us = _split(v, "US")
+    c.faults.delay[_device(key)] = float(us)
+
+
+def _set_delay_us(c: SimConfig, v: str) -> None:
+    c.faults.delay_us = float(v)
+
+
+def _set_errors(c: SimConfig, v: str) -> None:
+    key, bits = _split(v, "BITS")
+    c.faults.errors[_device(key)] = _bits(bits)
+
+
+def _set_vanish(c: SimConfig, v: str) -> None:
+    key, _, span = v.partition("@")
+    c.faults.vanish.setdefault(_device(key), []).append(_window(span))
+
+
+def _set_unplug(c: SimConfig, v: str) -> None:
+    c.faults.unplug.append(_window(v))
+
+
+def _set_firmware(c: SimConfig, v: str) -> None:
+    key, fw = _split(v, "FW")
+    servo = _device(key)
+    version = int(fw, 0)
+    mx28_table(version)  # refuses firmware the tables do not describe
+    servos = range(1, 21) if servo == ALL else (servo,)
+    for s in servos:
+        if not 1 <= s <= 20:
+            raise ValueError(f"firmware applies to servos 1..20, not {s}")
+        c.firmware[s] = version
+
+
+def _set_seed(c: SimConfig, v: str) -> None:
+    c.seed = int(v, 0)
+
+
+def _set_power(c: SimConfig, v: str) -> None:
+    c.power = _on_off(v)
+
+
+def _set_voltage(c: SimConfig, v: str) -> None:
+    c.voltage = float(v)
+
+
+def _set_imu_noise(c: SimConfig, v: str) -> None:
+    c.imu_noise = float(v)
+
+
+def _set_fsr_noise(c: SimConfig, v: str) -> None:
+    c.fsr_noise = float(v)
+
+
+def _set_boot_ms(c: SimConfig, v: str) -> None:
+    c.boot_s = float(v) * 1e-3
+
+
+@dataclass(frozen=True, slots=True)
+class Option:
+    """One configuration option: URL key / CLI flag name, value syntax, help, and its setter."""
+
+    name: str
+    metavar: str
+    help: str
+    apply: Callable[[SimConfig, str], None]
+    fault: bool = True  # listed among the fault options in --help
+
+
+OPTIONS: tuple[Option, ...] = (
+    Option("seed", "N", "seed of every random choice (noise, probabilistic faults); default 0",
+           _set_seed, fault=False),
+    Option("power", "on|off", "start with CM-730 DXL power on and the servos booted, as if a "
+           "previous run left it on; default off (a cold robot: write CM-730 addr 24 = 1 first)",
+           _set_power, fault=False),
+    Option("firmware", "ID:FW", "MX-28 firmware of a servo (default 30); 29 puts P at 26 and D "
+           "at 28", _set_firmware, fault=False),
+    Option("voltage", "V", "supply voltage seen by every device; default 12.0", _set_voltage,
+           fault=False),
+    Option("imu_noise", "COUNTS", "std. deviation of gyro/accel readings; default 1.0",
+           _set_imu_noise, fault=False),
+    Option("fsr_noise", "MN", "std. deviation of each FSR cell in mN; default 20",
+           _set_fsr_noise, fault=False),
+    Option("boot_ms", "MS", "servo/FSR boot time after DXL power on; default 150", _set_boot_ms,
+           fault=False),
+    Option("drop", "ID:RATE", "drop the device's replies: RATE is a probability (0.5) or 1/N "
+           "for every Nth reply; a dropped bulk-read reply stalls the devices after it",
+           _set_drop),
+    Option("corrupt", "ID:RATE", "flip one byte of the device's replies (RATE as for drop); "
+           "the bus saw it intact, so a bulk-read chain goes on", _set_corrupt),
+    Option("delay_us", "US", "extra delay before every reply, in microseconds", _set_delay_us),
+    Option("delay", "ID:US", "extra delay before this device's replies, in microseconds",
+           _set_delay),
+    Option("errors", "ID:BITS", "raise status bits on a device, e.g. 7:OVERLOAD or "
+           "7:OVERLOAD|OVERHEATING or 7:0x20 (alarm shutdown cuts the servo's torque)",
+           _set_errors),
+    Option("vanish", "ID[@T0[-T1]]", "take a device off the bus (it neither hears nor answers) "
+           "from T0 to T1 seconds of sim time; no window = for good", _set_vanish),
+    Option("unplug", "T0[-T1]", "the whole port vanishes from T0 to T1 seconds (reads and writes "
+           "fail like a USB unplug; reopen once it is back)", _set_unplug),
+)
+BY_NAME: dict[str, Option] = {o.name: o for o in OPTIONS}
+
+
+def apply_option(config: SimConfig, name: str, value: str) -> None:
+    """Apply one option (comma-separated values allowed); errors name the option and value."""
+    option = BY_NAME.get(name)
+    if option is None:
+        raise ValueError(f"unknown simulator option {name!r}; known: {', '.join(BY_NAME)}")
+    for part in value.split(","):
+        try:
+            option.apply(config, part.strip())
+        except ValueError as exc:
+            raise ValueError(f"option {name}={part!r}: {exc}; syntax {name}={option.metavar}"
+                             ) from None
+
+
+def config_from_options(options: Mapping[str, Iterable[str]]) -> SimConfig:
+    """A SimConfig from option names to their values (a parsed query string, CLI lists)."""
+    config = SimConfig()
+    for name, values in options.items():
+        for value in values:
+            apply_option(config, name, value)
+    return config

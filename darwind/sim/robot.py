@@ -1,0 +1,292 @@
+"""The simulated DARwIn-OP on its Dynamixel bus: bytes in at a time, status packets out with times.
+
+`SimulatedRobot.handle(data, now)` is the whole interface the transports need (the pyserial URL
+handler and the pty server share it): it parses the host's bytes as instruction packets, runs
+them on the devices in wire order and returns the `Reply` packets with the time each one has
+fully arrived at the host. Time is whatever the caller says (`now`, seconds on any monotonic
+clock); the bus keeps its own cursor so that nothing happens before the wire allows:
+
+    request on the wire : len(packet) * 10 / baud after max(now, end of the previous traffic)
+    each reply          : starts Return Delay Time (+ injected delay) after the request ends,
+                          or, in a BULK_READ, after the preceding device's reply ends
+                          and lasts len(reply) * 10 / baud.
+
+BULK_READ chaining, as on the real bus (reference §2 "Protocol-level chaining"): each device in
+the request sends its reply when the reply of the device listed before it has gone by. A device
+that sends nothing (not on the bus, vanished, unpowered, deaf at another baud rate, Status
+Return Level 0, or its reply dropped by fault injection) therefore stalls every device listed
+after it: they never answer that request. A reply corrupted by fault injection was intact on the
+bus (the corruption models the host's receive path), so the chain goes on after it.
+
+Broadcast instructions get no reply; SYNC_WRITE never does. An instruction with a bad checksum
+is not executed; the addressed device answers it with the CHECKSUM bit (no data) if its Status
+Return Level would let it answer that instruction. Two devices with one ID both execute what is
+sent to that ID and answer at once; their replies collide (bytes AND-ed, a dominant 0) as they
+would on the wire. An incomplete instruction is dropped after RX_IDLE_S of silence.
+"""
+
+from __future__ import annotations
+
+import random
+from dataclasses import dataclass
+
+from darwind.cpg.conventions import JOINTS as LEG_JOINTS
+from darwind.cpg.conventions import SIDES
+from darwind.robot.convert import ServoMap
+from darwind.robot.joints import LEFT, RIGHT, leg_joint
+from darwind.sim.config import ALL, Rate, SimConfig
+from darwind.sim.devices import DEFAULT_FIRMWARE, CM730Board, Device, FSRBoard, MX28Servo
+from darwind.sim.feet import FSRReading, foot_loads, fsr_reading
+from protocol.errors import StatusError
+from protocol.packet import BROADCAST_ID, Corrupt, Instruction, Packet, PacketParser, encode_packet
+from protocol.tables import fsr as fsr_table
+
+SERVO_IDS = range(1, 21)
+BITS_PER_BYTE = 10      # 8N1
+RX_IDLE_S = 0.010       # an instruction still incomplete after this much silence is dropped
+_OVERHEAD = 6           # FF FF ID LEN CODE .. CHECKSUM
+_BROADCAST_EFFECTS = (Instruction.WRITE, Instruction.REG_WRITE, Instruction.ACTION)
+
+
+@dataclass(frozen=True, slots=True)
+class Reply:
+    """A status packet on its way to the host: its bytes, when they have all arrived, from whom."""
+
+    at: float
+    data: bytes
+    device_id: int
+
+
+class ManualClock:
+    """A clock that moves only when told: inject it for deterministic tests."""
+
+    def __init__(self, start: float = 0.0) -> None:
+        self.now = start
+
+    def __call__(self) -> float:
+        return self.now
+
+    def advance(self, seconds: float) -> float:
+        """Move the clock forward; return the new time."""
+        self.now += seconds
+        return self.now
+
+
+class SimulatedRobot:
+    """20 MX-28 (IDs 1-20), the CM-730 (200) and the FSR boards (111 right, 112 left) on one bus.
+
+    Not thread-safe: one transport drives it (the URL port under its lock, the pty server in its
+    one thread). Tests may change `faults` and device state between calls.
+    """
+
+    def __init__(self, config: SimConfig | None = None, *, start: float = 0.0,
+                 baudrate: float = 1_000_000) -> None:
+        self.config = config if config is not None else SimConfig()
+        self.faults = self.config.faults
+        self.start = start
+        self.baudrate = baudrate          # the host's bit rate; devices at another one are deaf
+        self._power_on_at: float | None = None
+        self.servos: dict[int, MX28Servo] = {
+            i: MX28Servo(self, i, self.config.firmware.get(i, DEFAULT_FIRMWARE)) for i in SERVO_IDS}
+        self.cm730 = CM730Board(self)
+        self.fsr: dict[str, FSRBoard] = {RIGHT: FSRBoard(self, RIGHT, fsr_table.RIGHT_ID),
+                                         LEFT: FSRBoard(self, LEFT, fsr_table.LEFT_ID)}
+        self.devices: tuple[Device, ...] = (*self.servos.values(), self.cm730,
+                                            *self.fsr.values())
+        self._legs: dict[str, ServoMap] = {}   # by the joint table's side (RIGHT, LEFT)
+        for letter in SIDES:
+            joints = [leg_joint(letter, name) for name in LEG_JOINTS]
+            self._legs[joints[0].side] = ServoMap(joints, {})
+        self._fault_rng = random.Random(f"{self.config.seed}/faults")
+        self._fsr_rng = random.Random(f"{self.config.seed}/fsr")
+        self._replies_sent: dict[tuple[str, int], int] = {}
+        self._by_id: dict[int, list[Device]] | None = None   # rebuilt when an ID register changes
+        self._parser = PacketParser(status=False)
+        self._bus_free = start
+        self._last_rx = start
+        if self.config.power:
+            self.cm730.set("dxl_power", 1)
+            self._power_on_at = start - self.config.boot_s
+
+    # --- state -----------------------------------------------------------------------------
+
+    @property
+    def byte_time(self) -> float:
+        """Seconds one byte takes on the wire."""
+        return BITS_PER_BYTE / self.baudrate
+
+    def powered(self, t: float) -> bool:
+        """Whether the servos and FSR boards are powered and booted at `t`."""
+        return self._power_on_at is not None and t >= self._power_on_at + self.config.boot_s
+
+    def set_power(self, on: bool, t: float) -> None:
+        """The CM-730 switched DXL power: boot the servos and boards, or cut them."""
+        if on == (self._power_on_at is not None):
+            return
+        self.advance(t)
+        self._power_on_at = t if on else None
+        if on:
+            for device in self.devices:
+                if device is not self.cm730:
+                    device.power_on(t)
+
+    def ids_changed(self) -> None:
+        """A device's ID register changed (WRITE, RESET): look devices up afresh."""
+        self._by_id = None
+
+    def port_present(self, now: float) -> bool:
+        """Whether the USB port exists at `now` (fault injection can unplug it)."""
+        return not self.faults.unplugged(now - self.start)
+
+    def on_bus(self, device: Device, t: float) -> bool:
+        """Whether the device hears the host and can answer at `t`."""
+        if device is not self.cm730 and not self.powered(t):
+            return False
+        return not self.faults.vanished(device.robot_id, t - self.start) and \
+            device.hears(self.baudrate)
+
+    def advance(self, t: float) -> None:
+        """Advance every servo's physical state to `t`."""
+        for servo in self.servos.values():
+            servo.update(t)
+
+    def leg_angles(self, side: str) -> dict[str, float]:
+        """One leg's joint-space angles (degrees) from where its servos physically are."""
+        legs = self._legs[side]
+        out = [0.0] * len(LEG_JOINTS)
+        legs.decode([self.servos[i].position for i in legs.ids], out)
+        return dict(zip(LEG_JOINTS, out))
+
+    def foot_reading(self, side: str, t: float) -> FSRReading:
+        """What the FSR board under one foot measures at `t`."""
+        self.advance(t)
+        loads = foot_loads(self.leg_angles(RIGHT), self.leg_angles(LEFT))
+        return fsr_reading(loads[side], self.config.fsr_noise, self._fsr_rng)
+
+    # --- the bus ---------------------------------------------------------------------------
+
+    def handle(self, data: bytes, now: float) -> list[Reply]:
+        """Take the host's bytes written at `now`; return the replies they cause, in order."""
+        replies: list[Reply] = []
+        t = max(now, self._bus_free)
+        if self._parser.pending and now - self._last_rx > RX_IDLE_S:
+            for item in self._parser.flush():
+                t = self._run(item, t, replies)
+        self._last_rx = now
+        for item in self._parser.feed(data):
+            t = self._run(item, t, replies)
+        self._bus_free = t
+        return replies
+
+    def _run(self, item: Packet | Corrupt, t: float, replies: list[Reply]) -> float:
+        """Execute one parsed instruction that started on the wire at `t`; return bus-free time."""
+        if isinstance(item, Corrupt):
+            t += len(item.raw) * self.byte_time
+            if item.reason == "checksum" and item.id != BROADCAST_ID:
+                code = item.raw[4]
+                devices = [d for d in self._addressed(item.id, t) if d.answers(code)]
+                t = self._reply(devices, {d: (StatusError.CHECKSUM, b"") for d in devices}, t,
+                                replies) or t
+            return t
+        t += (len(item.params) + _OVERHEAD) * self.byte_time
+        self.advance(t)
+        code, params = item.code, item.params
+        if item.id == BROADCAST_ID:
+            if code == Instruction.SYNC_WRITE:
+                self._sync_write(params, t)
+            elif code == Instruction.BULK_READ:
+                return self._bulk_read(params, t, replies)
+            elif code == Instruction.RESET:
+                for device in self._addressed(BROADCAST_ID, t):
+                    device.reset(t)
+            elif code in _BROADCAST_EFFECTS:     # a broadcast PING or READ does nothing
+                for device in self._addressed(BROADCAST_ID, t):
+                    device.execute(code, params, t)
+            return t
+        devices = self._addressed(item.id, t)
+        if code == Instruction.RESET:   # the reply leaves before the device resets
+            answering = [d for d in devices if d.answers(code)]
+            end = self._reply(answering, {d: (0, b"") for d in answering}, t, replies)
+            for device in devices:
+                device.reset(t)
+            return end or t
+        results = {d: d.execute(code, params, t) for d in devices}
+        answering = [d for d in devices if d.answers(code)]
+        return self._reply(answering, results, t, replies) or t
+
+    def _addressed(self, device_id: int, t: float) -> list[Device]:
+        """The devices on the bus at `t` that take an instruction sent to `device_id`."""
+        if device_id == BROADCAST_ID:
+            return [d for d in self.devices if self.on_bus(d, t)]
+        if self._by_id is None:
+            self._by_id = {}
+            for device in self.devices:
+                self._by_id.setdefault(device.id, []).append(device)
+        return [d for d in self._by_id.get(device_id, ()) if self.on_bus(d, t)]
+
+    def _sync_write(self, params: bytes, t: float) -> None:
+        if len(params) < 2:
+            return
+        address, length = params[0], params[1]
+        body = params[2:]
+        if length < 1 or len(body) % (length + 1):
+            return
+        for k in range(0, len(body), length + 1):
+            for device in self._addressed(body[k], t):
+                device.write(address, body[k + 1:k + 1 + length], t)
+
+    def _bulk_read(self, params: bytes, t: float, replies: list[Reply]) -> float:
+        if len(params) < 4 or params[0] != 0 or (len(params) - 1) % 3:
+            return t
+        after = t
+        for k in range(1, len(params), 3):
+            length, device_id, address = params[k], params[k + 1], params[k + 2]
+            devices = [d for d in self._addressed(device_id, after)
+                       if d.answers(Instruction.BULK_READ)]
+            results = {}
+            for device in devices:
+                device.refresh(after)
+                results[device] = device.read(address, length)
+            end = self._reply(devices, results, after, replies)
+            if end is None:
+                break            # nobody sent the packet the next device waits for
+            after = end
+        return after
+
+    def _reply(self, devices: list[Device], results: dict[Device, tuple[int, bytes]],
+               after: float, replies: list[Reply]) -> float | None:
+        """Send each device's status packet `after` the preceding traffic; return its end."""
+        sent: list[tuple[float, bytes, Device]] = []
+        for device in devices:
+            if self._fires("drop", device):
+                continue
+            error, data = results[device]
+            packet = bytearray(encode_packet(device.id, device.condition(after) | error, data))
+            if self._fires("corrupt", device):
+                packet[self._fault_rng.randrange(len(packet))] ^= self._fault_rng.randrange(1, 256)
+            start = after + device.return_delay_s() + self.faults.delay_s(device.robot_id)
+            sent.append((start + len(packet) * self.byte_time, bytes(packet), device))
+        if not sent:
+            return None
+        if len(sent) == 1:
+            end, packet, device = sent[0]
+            replies.append(Reply(end, packet, device.id))
+            return end
+        width = max(len(p) for _, p, _ in sent)
+        merged = bytearray(b"\xff" * width)
+        for _, packet, _ in sent:
+            for i, byte in enumerate(packet):
+                merged[i] &= byte
+        end = max(e for e, _, _ in sent)
+        replies.append(Reply(end, bytes(merged), sent[0][2].id))
+        return end
+
+    def _fires(self, kind: str, device: Device) -> bool:
+        table: dict[int, Rate] = getattr(self.faults, kind)
+        rate = table.get(device.robot_id) or table.get(ALL)
+        if rate is None:
+            return False
+        key = (kind, device.robot_id)
+        count = self._replies_sent.get(key, 0) + 1
+        self._replies_sent[key] = count
+        return rate.fires(count, self._fault_rng)

@@ -1,0 +1,1 @@
+"""pyserial URL handlers of darwind: ``dxlsim://`` (see protocol_dxlsim)."""

@@ -1,0 +1,259 @@
+"""``dxlsim://`` — a simulated DARwIn-OP behind a pyserial port, in process.
+
+URL: ``dxlsim://[NAME][?option=value&...]``. The options are those of darwind.sim.config
+(``seed``, ``power``, ``firmware``, ``drop``, ``corrupt``, ``delay_us``, ``delay``, ``errors``,
+``vanish``, ``unplug``, ...), e.g. ``dxlsim://?seed=1&drop=7:0.5&errors=7:OVERLOAD``, plus
+``timing=real|instant``. With a NAME the robot is kept in `ROBOTS` under it, so opening the same
+URL again (the daemon reopening its port after an unplug) reaches the same robot, servos still
+where they were; options then apply only when the robot is first created.
+
+Open it with ``darwind.sim.register_url_handler()`` then
+``serial.serial_for_url("dxlsim://", baudrate=1000000, timeout=...)``. The bus runs at the port's
+baud rate and the robot's devices at 1 Mbps, so at pyserial's default 9,600 nothing answers, as on
+the robot. Two keyword arguments reach the simulator: ``clock=`` (a callable returning seconds,
+e.g. darwind.sim.ManualClock, for deterministic tests) and ``robot=`` (a SimulatedRobot to serve).
+
+Timing: ``real`` (the default with the monotonic clock) delivers each reply when its last byte
+has arrived on the modelled wire (request bytes, return delay, reply bytes at 10 bits per byte);
+``read`` blocks on a condition variable until then or until its timeout, never spinning.
+``instant`` (the default with an injected clock) delivers replies as soon as they are written;
+reads that find too little still wait out their timeout. Input bytes still on the wire are not
+discarded by reset_input_buffer (as on a real port). Inter-byte timeouts and modem lines are not
+modelled. When the ``unplug`` fault starts, every read and write raises SerialException and the
+port stays dead until it is closed; opening fails while the port is unplugged.
+"""
+
+from __future__ import annotations
+
+import errno
+import math
+import threading
+import time
+import urllib.parse
+from collections import deque
+from typing import Any, Callable
+
+from serial.serialutil import PortNotOpenError, SerialBase, SerialException, to_bytes
+
+from darwind.sim.config import config_from_options
+from darwind.sim.robot import Reply, SimulatedRobot
+
+ROBOTS: dict[str, SimulatedRobot] = {}  # named robots, kept across opens
+_SCHEME = "dxlsim"
+_TIMINGS = ("real", "instant")
+
+
+class Serial(SerialBase):
+    """A pyserial port whose other end is a SimulatedRobot."""
+
+    def __init__(self, *args: Any, clock: Callable[[], float] | None = None,
+                 robot: SimulatedRobot | None = None, **kwargs: Any) -> None:
+        self._clock = clock if clock is not None else time.monotonic
+        self._injected_clock = clock is not None
+        self._given_robot = robot
+        self._robot: SimulatedRobot | None = robot
+        self._robot_url: str | None = None
+        self._instant = self._injected_clock
+        self._cond = threading.Condition()
+        self._rx = bytearray()
+        self._wire: deque[Reply] = deque()
+        self._dead = False
+        self._cancelled = False
+        super().__init__(*args, **kwargs)
+
+    @property
+    def robot(self) -> SimulatedRobot:
+        """The simulated robot on the other end (for tests: inspect it, change its faults)."""
+        if self._robot is None:
+            raise PortNotOpenError()
+        return self._robot
+
+    # --- opening ---------------------------------------------------------------------------
+
+    def open(self) -> None:
+        """Open the port: create (or find) the robot from the URL and connect to it."""
+        if self.is_open:
+            raise SerialException("Port is already open.")
+        if self._port is None:
+            raise SerialException("Port must be configured before it can be used.")
+        name, options, timing = self._parse(self._port)
+        if timing is not None:
+            self._instant = timing == "instant"
+        now = self._clock()
+        if self._given_robot is None and (name or self._robot_url != self._port):
+            robot = ROBOTS.get(name) if name else None
+            if robot is None:
+                robot = SimulatedRobot(config_from_options(options), start=now)
+                if name:
+                    ROBOTS[name] = robot
+            self._robot = robot
+            self._robot_url = self._port
+        if not self.robot.port_present(now):
+            raise SerialException(errno.ENOENT, f"could not open port {self._port}: the "
+                                  "simulated USB port is unplugged (fault injection)")
+        self._dead = False
+        self.is_open = True
+        self._reconfigure_port()
+        with self._cond:
+            self._rx.clear()
+            self._wire.clear()
+
+    @staticmethod
+    def _parse(url: str) -> tuple[str, dict[str, list[str]], str | None]:
+        parts = urllib.parse.urlsplit(url)
+        if parts.scheme.lower() != _SCHEME:
+            raise SerialException(f"expected a URL of the form {_SCHEME}://[NAME][?options], "
+                                  f"got {url!r}")
+        try:
+            options = urllib.parse.parse_qs(parts.query, keep_blank_values=True,
+                                            strict_parsing=bool(parts.query))
+        except ValueError as exc:
+            raise SerialException(f"{url!r}: malformed query string ({exc})") from None
+        timing = None
+        if "timing" in options:
+            timing = options.pop("timing")[-1]
+            if timing not in _TIMINGS:
+                raise SerialException(f"{url!r}: timing must be one of {', '.join(_TIMINGS)}, "
+                                      f"got {timing!r}")
+        try:
+            config_from_options(options)  # report a bad option at open, whoever owns the robot
+        except ValueError as exc:
+            raise SerialException(f"{url!r}: {exc}") from None
+        return parts.netloc + parts.path.strip("/"), options, timing
+
+    def _reconfigure_port(self) -> None:
+        """Apply the baud rate to the bus (other settings do not matter to the simulator)."""
+        if not isinstance(self._baudrate, int) or self._baudrate <= 0:
+            raise ValueError(f"invalid baudrate: {self._baudrate!r}")
+        if self._robot is not None:
+            self._robot.baudrate = self._baudrate
+
+    def close(self) -> None:
+        """Close the port; the robot keeps running (and stays reachable by name)."""
+        with self._cond:
+            self.is_open = False
+            self._cond.notify_all()
+
+    # --- data ------------------------------------------------------------------------------
+
+    def _check(self) -> None:
+        """Raise if the port is closed, or unplugged (which kills it until it is closed)."""
+        if not self.is_open:
+            raise PortNotOpenError()
+        if self._dead or not self.robot.port_present(self._clock()):
+            self._dead = True
+            raise SerialException(errno.EIO, "device reports readiness to read but returned no "
+                                  "data (the simulated USB port was unplugged)")
+
+    def _release(self) -> float | None:
+        """Move replies that have arrived into the input buffer; return when the next arrives."""
+        now = self._clock()
+        wire = self._wire
+        while wire and wire[0].at <= now:
+            self._rx += wire.popleft().data
+        return wire[0].at if wire else None
+
+    def _next_edge(self) -> float:
+        robot = self.robot
+        return robot.start + robot.faults.next_unplug_edge(self._clock() - robot.start)
+
+    def write(self, data: bytes) -> int:
+        """Put the bytes on the simulated bus; the replies they cause are scheduled."""
+        self._check()
+        data = to_bytes(data)
+        with self._cond:
+            replies = self.robot.handle(data, self._clock())
+            if self._instant:
+                for reply in replies:
+                    self._rx += reply.data
+            else:
+                self._wire.extend(replies)
+            self._cond.notify_all()
+        return len(data)
+
+    def read(self, size: int = 1) -> bytes:
+        """Up to `size` bytes, waiting no longer than the timeout (None: until they come)."""
+        self._check()
+        timeout = self._timeout
+        deadline = None if timeout is None else time.monotonic() + timeout
+        with self._cond:
+            self._cancelled = False
+            while True:
+                arrival = self._release()
+                if len(self._rx) >= size or self._cancelled or not self.is_open:
+                    break
+                waits = [self._next_edge() - self._clock()]
+                if arrival is not None and not self._injected_clock:
+                    waits.append(arrival - self._clock())
+                if deadline is not None:
+                    left = deadline - time.monotonic()
+                    if left <= 0:
+                        break
+                    waits.append(left)
+                wait = min(waits)
+                self._cond.wait(None if wait == math.inf else max(0.0, wait))
+                self._check()
+            data = bytes(self._rx[:size])
+            del self._rx[:size]
+        return data
+
+    @property
+    def in_waiting(self) -> int:
+        """Bytes that have arrived and wait to be read."""
+        self._check()
+        with self._cond:
+            self._release()
+            return len(self._rx)
+
+    @property
+    def out_waiting(self) -> int:
+        """Always 0: writes go onto the simulated bus at once."""
+        self._check()
+        return 0
+
+    def reset_input_buffer(self) -> None:
+        """Discard what has arrived (replies still on the wire arrive later)."""
+        self._check()
+        with self._cond:
+            self._release()
+            self._rx.clear()
+
+    def reset_output_buffer(self) -> None:
+        """Nothing to discard: writes never wait in an output buffer."""
+        self._check()
+
+    def cancel_read(self) -> None:
+        """Make a blocking read return what it has now."""
+        with self._cond:
+            self._cancelled = True
+            self._cond.notify_all()
+
+    # The simulated link has no modem lines or break: these settings are accepted and ignored.
+    def _update_rts_state(self) -> None:
+        """No RTS line on the simulated bus."""
+
+    def _update_dtr_state(self) -> None:
+        """No DTR line on the simulated bus."""
+
+    def _update_break_state(self) -> None:
+        """No break condition on the simulated bus."""
+
+    @property
+    def cts(self) -> bool:
+        """Always clear to send."""
+        return True
+
+    @property
+    def dsr(self) -> bool:
+        """Always ready."""
+        return True
+
+    @property
+    def ri(self) -> bool:
+        """No ring indicator."""
+        return False
+
+    @property
+    def cd(self) -> bool:
+        """Carrier always detected."""
+        return True
