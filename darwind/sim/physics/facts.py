@@ -33,8 +33,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from darwind.robot.sensors import FSR_HALF_SPAN_X_MM, FSR_HALF_SPAN_Y_MM
-
 Vec3 = tuple[float, float, float]
 
 
@@ -135,10 +133,11 @@ GYRO_AXES: tuple[Vec3, Vec3] = ((-1.0, 0.0, 0.0), (0.0, -1.0, 0.0))
 SOLE = Box((0.105, 0.066, 0.013), (-0.001, 0.011, -0.027))  # left foot, in the ankle frame:
 #                            WB FootL/R boundingObject 66 x 13 x 105 mm (Y-up) at 11 mm outboard,
 #                            27 mm down, 1 mm back; sole at 27 + 6.5 = 33.5 mm (FW ANKLE_LENGTH)
-# The FSR board's four cells. No published coordinates (REF simulation.md §4): darwind.robot.sensors
-# assumes a +/-40 x +/-21 mm rectangle for decoding; this model feels each cell as the load on one
-# quadrant of the sole box, which stands on its four corners (MuJoCo's box-plane contacts).
-FSR_DECODE_HALF_SPAN_M = (FSR_HALF_SPAN_X_MM / 1000.0, FSR_HALF_SPAN_Y_MM / 1000.0)
+# The FSR board's four cells have no published coordinates (REF simulation.md §4). This model
+# feels each cell as the load on one quadrant of the sole box, which stands on its four corners
+# (MuJoCo's box-plane contacts, +/-52.5 x +/-33 mm about the sole centre); darwind.robot.sensors
+# assumes a +/-40 x +/-21 mm cell rectangle when it turns the board's bytes into millimetres, so
+# the daemon reads this model's centre of pressure about 0.76 x / 0.64 x of its true offset.
 # Cell order FSR1..FSR4 as (forward sign, left sign) in the foot frame, the same on both feet:
 # front-left, front-right, rear-right, rear-left (darwind/sim/feet.py's choice; UNCONFIRMED).
 FSR_CELL_CORNERS: tuple[tuple[int, int], ...] = ((1, 1), (1, -1), (-1, -1), (-1, 1))
@@ -228,7 +227,7 @@ LEG_LINKS = (PELVIS_YAW, HIP, THIGH, SHIN, ANKLE, FOOT)
 ALL_LINKS = (TORSO, NECK, HEAD) + ARM_LINKS + ARM_LINKS + LEG_LINKS + LEG_LINKS
 TOTAL_MASS_KG = sum(link.mass for link in ALL_LINKS)   # 2.925 (REF §4: WB sum; spec 2.9 kg)
 
-# --- joint axes in joint space (darwind/cpg/conventions.py, darwind/robot/joints.py) ---------------
+# --- joint axes in joint space (darwind/cpg/conventions.py, darwind/robot/joints.py) ----------
 # The axis of each joint in its link frame for the LEFT side, and whether the right side's axis is
 # the mirror image (y -> -y of a rotation axis flips its x and z components, keeps y). With these,
 # a positive joint-space angle means what conventions.py and joints.py say, on both sides:
@@ -254,6 +253,11 @@ JOINT_AXES: dict[str, Vec3] = {
     "head_pan": (0.0, 0.0, 1.0),
     "head_tilt": (0.0, -1.0, 0.0),
 }
+
+
+# Joints whose positive sense is NOT mirrored between the sides (joints.py: hip yaw + turns the
+# toes left on both legs); every other side joint's right axis is mirrored_axis(left axis).
+UNMIRRORED_JOINTS = frozenset({"hip_yaw"})
 
 
 def mirrored_axis(axis: Vec3) -> Vec3:
