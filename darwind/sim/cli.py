@@ -23,7 +23,7 @@ SIGTERM, then exits 0.
 """
 
 _EPILOG = """\
-Fault and device options take ID:VALUE (ID = robot ID 1-20, 111, 112, 200, or * for all);
+Per-device options take ID:VALUE (ID = robot ID 1-20, 111, 112, 200, or * for all);
 repeat an option or separate values with commas. Times are seconds since start.
 In a BULK_READ each device answers after the one listed before it, so a device that sends
 nothing (vanished, dropped reply, unpowered) stalls the devices after it, as on the real bus;
@@ -31,6 +31,8 @@ a corrupted reply does not (the corruption is on the host's side of the bus).
 Examples:
   darwind sim-bus --power on --drop 7:0.5 --errors 9:OVERLOAD
   darwind sim-bus --vanish 12@2-4 --unplug 10-12 --link /tmp/ttyCM730
+  darwind sim-bus --fall forward@8          # tips over onto its front 8 s after start
+  darwind sim-bus --power on --physics --slope 3 --ball 0.8,0.1   # a MuJoCo body on a slope
 The same options work as a pyserial URL query: dxlsim://?power=on&drop=7:0.5
 """
 
@@ -49,8 +51,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     faults = parser.add_argument_group("fault injection")
     for option in OPTIONS:
         group = faults if option.fault else robot
+        extra = {"nargs": "?", "const": option.const} if option.const is not None else {}
         group.add_argument(_flag(option.name), dest=option.name, metavar=option.metavar,
-                           action="append", help=option.help)
+                           action="append", help=option.help, **extra)
     robot.add_argument("--baud", type=int, default=1_000_000,
                        help="bit rate the host uses on the pty (devices run at 1 Mbps); "
                             "default 1000000")

@@ -9,6 +9,8 @@ for every device; the ID is the device's place on the robot, so a fault follows 
 device even if its ID register is rewritten. Times in windows are seconds of simulated time since
 the robot was created (``vanish=9@1.5-3`` = gone from 1.5 s to 3 s; ``vanish=9`` = gone for good).
 Several values go in one option separated by commas, or by repeating the option.
+``fall=forward@2.5`` tips the whole robot over from 2.5 s: the CM-730's accelerometer and gyro
+read the trunk rotating onto its front (or back, or side) over FALL_S.
 """
 
 from __future__ import annotations
@@ -19,9 +21,11 @@ from dataclasses import dataclass, field
 from typing import Callable, Iterable, Mapping
 
 from protocol.errors import StatusError
-from protocol.tables.mx28 import mx28_table
 
 ALL = -1  # per-device maps: the entry for every device ("*")
+FALL_DIRECTIONS = ("forward", "backward", "sideways")
+FALL_S = 0.3  # from upright to lying: a 30 cm robot tipping over its foot edge
+PHYSICS_CLOCKS = ("lockstep", "wall")
 
 
 @dataclass(slots=True)
@@ -50,6 +54,28 @@ class Window:
 
 
 @dataclass(slots=True)
+class Fall:
+    """The trunk tipping over from `at` seconds: onto its front, its back or its right side.
+
+    The angle from upright grows as (pi/2) * s^2 over FALL_S (s = elapsed / FALL_S): slow at
+    first, fastest at impact, as a body tipping about its foot edge; then it lies still. It is
+    a kinematic stand-in, not dynamics: no impact spike, no bounce.
+    """
+
+    direction: str
+    at: float = 0.0
+
+    def tilt(self, t: float) -> tuple[float, float]:
+        """(angle from upright in rad, its rate in rad/s) at `t` seconds after the robot started."""
+        s = (t - self.at) / FALL_S
+        if s <= 0.0:
+            return 0.0, 0.0
+        if s >= 1.0:
+            return math.pi / 2, 0.0
+        return math.pi / 2 * s * s, math.pi * s / FALL_S
+
+
+@dataclass(slots=True)
 class Faults:
     """Fault injection, by device (robot ID or ALL); mutable while the robot runs."""
 
@@ -60,6 +86,7 @@ class Faults:
     errors: dict[int, int] = field(default_factory=dict)      # status bits raised (StatusError)
     vanish: dict[int, list[Window]] = field(default_factory=dict)  # off the bus
     unplug: list[Window] = field(default_factory=list)        # the whole port gone (USB unplug)
+    fall: Fall | None = None                                  # the robot tips over
 
     def vanished(self, robot_id: int, t: float) -> bool:
         """Whether the device is off the bus at `t` seconds after the robot started."""
@@ -95,6 +122,10 @@ class SimConfig:
     fsr_noise: float = 20.0      # standard deviation of each FSR cell, mN
     boot_s: float = 0.15         # from DXL power on until servos and FSRs answer
     faults: Faults = field(default_factory=Faults)
+    physics: bool = False        # a MuJoCo body behind the devices (the [sim] extra)
+    slope_deg: float = 0.0       # physics scene: the floor rises this much ahead of the robot
+    ball: tuple[float, float] | None = None   # physics scene: a ball at (x, y) m
+    physics_clock: str = "lockstep"           # or "wall": the body also moves between requests
 
 
 # --- parsing -------------------------------------------------------------------------------
@@ -196,11 +227,23 @@ def _set_unplug(c: SimConfig, v: str) -> None:
     c.faults.unplug.append(_window(v))
 
 
+def _set_fall(c: SimConfig, v: str) -> None:
+    direction, _, at = v.partition("@")
+    direction = direction.strip().lower()
+    if direction not in FALL_DIRECTIONS:
+        raise ValueError(f"fall direction {direction!r} is not one of {', '.join(FALL_DIRECTIONS)}")
+    start = float(at) if at else 0.0
+    if start < 0.0:
+        raise ValueError(f"fall time {start} is before the robot started")
+    c.faults.fall = Fall(direction, start)
+
+
 def _set_firmware(c: SimConfig, v: str) -> None:
     key, fw = _split(v, "FW")
     servo = _device(key)
     version = int(fw, 0)
-    mx28_table(version)  # refuses firmware the tables do not describe
+    if not 0 <= version <= 255:
+        raise ValueError(f"firmware {version} does not fit the one-byte register (0..255)")
     servos = range(1, 21) if servo == ALL else (servo,)
     for s in servos:
         if not 1 <= s <= 20:
@@ -232,6 +275,30 @@ def _set_boot_ms(c: SimConfig, v: str) -> None:
     c.boot_s = float(v) * 1e-3
 
 
+def _set_physics(c: SimConfig, v: str) -> None:
+    c.physics = _on_off(v)
+
+
+def _set_slope(c: SimConfig, v: str) -> None:
+    c.slope_deg = float(v)
+    c.physics = True
+
+
+def _set_ball(c: SimConfig, v: str) -> None:
+    x, sep, y = v.partition(",")
+    if not sep:
+        raise ValueError(f"expected X,Y in metres, got {v!r}")
+    c.ball = (float(x), float(y))
+    c.physics = True
+
+
+def _set_physics_clock(c: SimConfig, v: str) -> None:
+    clock = v.strip().lower()
+    if clock not in PHYSICS_CLOCKS:
+        raise ValueError(f"physics clock {v!r} is not one of {', '.join(PHYSICS_CLOCKS)}")
+    c.physics_clock = clock
+
+
 @dataclass(frozen=True, slots=True)
 class Option:
     """One configuration option: URL key / CLI flag name, value syntax, help, and its setter."""
@@ -241,6 +308,8 @@ class Option:
     help: str
     apply: Callable[[SimConfig, str], None]
     fault: bool = True  # listed among the fault options in --help
+    split: bool = True  # a comma separates values (False: the value itself holds commas)
+    const: str | None = None  # the value of the bare CLI flag (`--physics`), None: one is needed
 
 
 OPTIONS: tuple[Option, ...] = (
@@ -250,7 +319,8 @@ OPTIONS: tuple[Option, ...] = (
            "previous run left it on; default off (a cold robot: write CM-730 addr 24 = 1 first)",
            _set_power, fault=False),
     Option("firmware", "ID:FW", "MX-28 firmware of a servo (default 30); 29 puts P at 26 and D "
-           "at 28", _set_firmware, fault=False),
+           "at 28; below 27 (too old for darwind) the servo still works, with fw 27's registers",
+           _set_firmware, fault=False),
     Option("voltage", "V", "supply voltage seen by every device; default 12.0", _set_voltage,
            fault=False),
     Option("imu_noise", "COUNTS", "std. deviation of gyro/accel readings; default 1.0",
@@ -274,6 +344,21 @@ OPTIONS: tuple[Option, ...] = (
            "from T0 to T1 seconds of sim time; no window = for good", _set_vanish),
     Option("unplug", "T0[-T1]", "the whole port vanishes from T0 to T1 seconds (reads and writes "
            "fail like a USB unplug; reopen once it is back)", _set_unplug),
+    Option("fall", "DIR[@T]", f"the robot falls over from T seconds (default 0), DIR one of "
+           f"{', '.join(FALL_DIRECTIONS)} (sideways: onto its right side): the CM-730's gravity "
+           f"vector turns to lying in {FALL_S:g} s, the gyro reads the rotation meanwhile; it "
+           "stays down", _set_fall),
+    Option("physics", "on|off", "a MuJoCo body behind the devices (needs the [sim] extra: "
+           "pip install -e '.[sim]'): servos, IMU and FSRs from physics; default off",
+           _set_physics, fault=False, const="on"),
+    Option("slope", "DEG", "physics scene: the floor rises DEG degrees toward the robot's "
+           "forward (negative: downhill); implies physics", _set_slope, fault=False),
+    Option("ball", "X,Y", "physics scene: a ball at X,Y metres (the robot starts at 0,0 facing "
+           "+x); implies physics", _set_ball, fault=False, split=False),
+    Option("physics_clock", "|".join(PHYSICS_CLOCKS),
+           "lockstep (default): the body moves at each SYNC_WRITE and BULK_READ to the request's "
+           "time, deterministic and as fast as the host cycles; wall: it also moves on with the "
+           "clock between requests (interactive runs)", _set_physics_clock, fault=False),
 )
 BY_NAME: dict[str, Option] = {o.name: o for o in OPTIONS}
 
@@ -283,7 +368,7 @@ def apply_option(config: SimConfig, name: str, value: str) -> None:
     option = BY_NAME.get(name)
     if option is None:
         raise ValueError(f"unknown simulator option {name!r}; known: {', '.join(BY_NAME)}")
-    for part in value.split(","):
+    for part in value.split(",") if option.split else (value,):
         try:
             option.apply(config, part.strip())
         except ValueError as exc:

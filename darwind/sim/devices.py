@@ -40,10 +40,10 @@ from protocol.packet import Instruction
 from protocol.tables import ControlTable, Register
 from protocol.tables import cm730 as cm730_table
 from protocol.tables import fsr as fsr_table
-from protocol.tables.mx28 import RESOLUTION, mx28_table
+from protocol.tables.mx28 import MIN_FIRMWARE, RESOLUTION, mx28_table
 
 if TYPE_CHECKING:
-    from darwind.sim.robot import SimulatedRobot
+    from darwind.sim.robot import Body, SimulatedRobot
 
 # Servo model (documented choices, not datasheet facts where so marked).
 MX28_MAX_RPM_AT_12V = 55.0   # datasheet no-load speed at 12 V (50 at 11.1 V, 67 at 14.8 V)
@@ -56,6 +56,7 @@ WORD_MAX = 0x3FF             # magnitude of present speed/load (10 bits)
 UART_TOLERANCE = 0.03        # a device hears the host when their bit rates agree this well
 ROBOT_BPS = 1_000_000        # the DARwIn-OP's bus: every device set to Baud Rate 1
 DEFAULT_FIRMWARE = mx28_table()["firmware_version"].default  # 30 (0x1E), as the framework ships
+GYRO_DPS_PER_COUNT = 500.0 / 512.0  # the e-Manual's +/-500 deg/s, calibration/default.yaml's
 
 _READS = (Instruction.READ, Instruction.BULK_READ)
 
@@ -248,11 +249,16 @@ class MX28Servo(Device):
     With torque off the joint stays where it is: no gravity in this model. Present load is the
     P-scaled position error (saturating at 1023), present speed the model's velocity, and the
     temperature rises toward ambient + HEATING_AT_FULL_LOAD * load with THERMAL_TAU_S.
+
+    With a body plugged into the robot (SimulatedRobot(body=...), e.g. the MuJoCo one) the joint
+    is the body's: present position, speed and load are what the body reports, the registers
+    (goal, P gain, torque enable and limit) are what the body's actuator obeys.
     """
 
     def __init__(self, robot: SimulatedRobot, servo_id: int,
                  firmware: int = DEFAULT_FIRMWARE) -> None:
-        super().__init__(robot, mx28_table(firmware), servo_id, firmware)
+        # firmware older than darwind accepts still runs, with the oldest table described
+        super().__init__(robot, mx28_table(max(firmware, MIN_FIRMWARE)), servo_id, firmware)
         table = self.table
         self.position = float(self.get("present_position"))  # counts, the physical angle
         self.velocity = 0.0                                    # counts/s
@@ -291,20 +297,27 @@ class MX28Servo(Device):
         if dt <= 0:
             return
         self._t = t
-        active = self.torque_active(t)
-        gain = self.get("p_gain")
-        k = RATE_AT_P32 * gain / 32.0
-        goal = self.get("goal_position")
-        error = goal - self.position
-        moving = active and k > 0 and error != 0
-        if moving:
-            self._approach(goal, error, k, self.speed_limit(), dt)
+        body = self.robot.body
+        if body is not None:    # a physical body moves the joint: present state is what it says
+            load = self._publish_body(body)
         else:
-            self.velocity = 0.0
-        # at rest, with nothing written and the windings at ambient, the registers stand
-        if moving or self._stale or self.temperature != self._ambient:
+            active = self.torque_active(t)
+            gain = self.get("p_gain")
+            k = RATE_AT_P32 * gain / 32.0
+            goal = self.get("goal_position")
+            error = goal - self.position
+            moving = active and k > 0 and error != 0
+            if moving:
+                self._approach(goal, error, k, self.speed_limit(), dt)
+            else:
+                self.velocity = 0.0
+            # at rest, with nothing written and the windings at ambient, the registers stand
+            if not (moving or self._stale or self.temperature != self._ambient):
+                load = None
+            else:
+                load = self._publish(goal, gain if active else 0)
+        if load is not None:
             self._stale = False
-            load = self._publish(goal, gain if active else 0)
             target = self._ambient + HEATING_AT_FULL_LOAD * load / WORD_MAX
             self.temperature += (target - self.temperature) * (1 - math.exp(-dt / THERMAL_TAU_S))
             if abs(self.temperature - self._ambient) < 1e-3:
@@ -331,6 +344,19 @@ class MX28Servo(Device):
         e *= math.exp(-k * dt)
         self.velocity = sign * k * e
         self.position = goal - sign * e
+
+    def _publish_body(self, body: Body) -> int:
+        """Write the present-state registers from the body's joint; return the load magnitude."""
+        state = body.servo_state(self.robot_id)
+        self.position = float(state.position)
+        speed = state.speed & WORD_MAX
+        self.velocity = (-1.0 if state.speed & DIRECTION_BIT else 1.0) * speed * \
+            self._speed_unit_counts
+        self.set("present_position", state.position)
+        self.set("present_speed", state.speed)
+        self.set("present_load", state.load)
+        self.set("moving", 1 if speed else 0)
+        return state.load & WORD_MAX
 
     def _publish(self, goal: int, gain: int) -> int:
         """Write the present-state registers (gain 0: no torque); return the load magnitude."""
@@ -377,10 +403,21 @@ class MX28Servo(Device):
 class CM730Board(Device):
     """The CM-730: DXL power switch for the servo bus, LEDs, buttons, IMU and supply voltage.
 
-    The IMU sees the trunk upright and still (this kinematic robot never tilts): accel reads
-    512 on X and Y and 512 + 1 g on Z (X right, Y forward, Z up, as in the Webots model, so a
-    face-down robot would read low Y, which is what the framework's fall check expects), gyro
-    512 on every axis; each read adds Gaussian noise of `imu_noise` counts.
+    The IMU sees the trunk upright and still (this kinematic robot never tilts by itself):
+    accel reads 512 on X and Y and 512 + 1 g on Z (X right, Y forward, Z up, as in the Webots
+    model, so a face-down robot reads low Y, which is what the framework's fall check expects),
+    gyro 512 on every axis; each read adds Gaussian noise of `imu_noise` counts.
+
+    With a body plugged into the robot the IMU words are the body's own (its trunk, with its
+    bias and noise); `imu_noise` and the ``fall`` fault then do not apply: a physical robot falls
+    by being pushed (darwind.sim.physics.body.PhysicsBody.push).
+
+    The ``fall`` fault (darwind.sim.config.Fall) tips the gravity vector: forward puts -1 g on
+    Y, backward +1 g, sideways (onto the right side) -1 g on X, Z going to 0 as the angle
+    reaches 90 deg. While the trunk turns, the gyro reads the rate at GYRO_DPS_PER_COUNT,
+    saturating at the register's range: pitch on gyro Y (+ forward), roll on gyro X (+ to the
+    right), the axes the framework reads them on; the board's signs are unconfirmed
+    (reference §5) and darwind never depends on them.
     """
 
     def __init__(self, robot: SimulatedRobot) -> None:
@@ -391,6 +428,7 @@ class CM730Board(Device):
         self._imu.append(("accel_z", self.table["accel_z"].default + self._one_g))
         self._imu_max = self.table["gyro_x"].limit
         self._rng = random.Random(f"{robot.config.seed}/imu")
+        self._counts_per_rad_s = math.degrees(1.0) / GYRO_DPS_PER_COUNT
 
     @property
     def buttons(self) -> int:
@@ -405,8 +443,36 @@ class CM730Board(Device):
         super().refresh(t)
         sigma = self.robot.config.imu_noise
         gauss = self._rng.gauss
-        for name, centre in self._imu:
+        body = self.robot.body
+        if body is not None:    # the body's IMU words carry their own bias and noise
+            counts = body.imu_counts()
+            for name, _ in self._imu:
+                self.set(name, getattr(counts, name))
+            return
+        centres = self._pose(t)
+        for (name, _), centre in zip(self._imu, centres):
             self.set(name, min(max(round(centre + gauss(0.0, sigma)), 0), self._imu_max))
+
+    def _pose(self, t: float) -> tuple[float, ...]:
+        """Noise-free IMU counts at `t`, in `_imu` order: upright, or tipping over (fall fault)."""
+        centres = tuple(float(c) for _, c in self._imu)
+        fall = self.robot.faults.fall
+        if fall is None:
+            return centres
+        angle, rate = fall.tilt(t - self.robot.start)
+        if angle == 0.0:
+            return centres
+        gz, gy, gx, ax, ay, az = centres
+        down = self._one_g * math.sin(angle)       # gravity on the axis that turns to the floor
+        az = az - self._one_g + self._one_g * math.cos(angle)
+        spin = rate * self._counts_per_rad_s
+        if fall.direction == "forward":
+            ay, gy = ay - down, gy + spin
+        elif fall.direction == "backward":
+            ay, gy = ay + down, gy - spin
+        else:
+            ax, gx = ax - down, gx + spin
+        return gz, gy, gx, ax, ay, az
 
     def _written(self, start: int, end: int, t: float) -> int:
         if self._touches("dxl_power", start, end):

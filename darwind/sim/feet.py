@@ -23,11 +23,17 @@ moves under the centre of mass as the foot takes the whole weight; a sole tilted
 
 The FSR board's four cells sit at the sole's corners (reference/simulation.md: +/-40 mm fore/aft,
 +/-21 mm across, no published coordinates) and share the foot's force bilinearly so their centre of
-pressure is the model's. Cell order and the X/Y directions on the real boards are UNCONFIRMED
-(reference §3c); this model's choice, on both feet, in the foot's frame: FSR1 front-left, FSR2
-front-right, FSR3 rear-right, FSR4 rear-left; FSR_X grows toward the toes, FSR_Y toward the
-robot's left, 127 = centre, computed from the cells as the board would, 255 when no cell reads.
-Hip yaw is ignored (it turns the foot, it does not move weight).
+pressure is the model's. Hip yaw is ignored (it turns the foot, it does not move weight).
+
+The simulated FSR board itself (`board_reading`) is defined here once, for this kinematic model
+and for the physics body (darwind.sim.physics.body) alike. Cell order and the X/Y directions on
+the real boards are UNCONFIRMED (reference §3c); the simulator's choice: cells, on both feet, in
+the foot's frame FSR1 front-left, FSR2 front-right, FSR3 rear-right, FSR4 rear-left
+(CELL_CORNERS); FSR_X and FSR_Y grow as BOARD_AXES says, which is calibration/default.yaml's
+cop_x_sign / cop_y_sign (NUbots' reading: right board X toward the toes and Y toward the right,
+left board both the other way), so the daemon with its default calibration decodes the true side
+of the load (tests/sim/test_sim_sensors.py checks the two agree). 127 = centre, computed from the
+cells as the board would, 255 when no cell reads.
 """
 
 from __future__ import annotations
@@ -57,7 +63,9 @@ CENTRE_BYTE = 127
 MAX_BYTE = 254
 
 # (fore/aft sign, lateral sign) of FSR1..FSR4 in the foot's frame (x toes, y left).
-CELL_CORNERS = ((1, 1), (1, -1), (-1, -1), (-1, 1))
+CELL_CORNERS: tuple[tuple[int, int], ...] = ((1, 1), (1, -1), (-1, -1), (-1, 1))
+# Which way each board's FSR_X and FSR_Y grow, as (forward sign, left sign) of +X and +Y.
+BOARD_AXES: dict[str, tuple[int, int]] = {RIGHT: (1, -1), LEFT: (-1, 1)}
 _OUTWARD = {RIGHT: -1.0, LEFT: 1.0}  # the +y sense of "away from the midline"
 
 
@@ -151,7 +159,23 @@ def foot_loads(right: Mapping[str, float], left: Mapping[str, float],
     return loads
 
 
-def fsr_reading(load: FootLoad, noise_mn: float, rng: random.Random) -> FSRReading:
+def board_reading(side: str, cells: tuple[int, int, int, int]) -> FSRReading:
+    """The board's registers for its four cells (mN): the centre of pressure as the board computes
+    it, 127 + 127 * (F_plus - F_minus) / F along each of its axes (BOARD_AXES), 255 unloaded."""
+    total = sum(cells)
+    if not total:
+        return FSRReading(cells, fsr_table.NO_LOAD, fsr_table.NO_LOAD)
+    x_fwd, y_left = BOARD_AXES[side]
+    plus_x = sum(c for c, (fwd, _) in zip(cells, CELL_CORNERS) if fwd == x_fwd)
+    plus_y = sum(c for c, (_, left) in zip(cells, CELL_CORNERS) if left == y_left)
+
+    def byte(plus: int) -> int:
+        return round(_clamp(CENTRE_BYTE + CENTRE_BYTE * (2 * plus - total) / total, 0, MAX_BYTE))
+
+    return FSRReading(cells, byte(plus_x), byte(plus_y))
+
+
+def fsr_reading(side: str, load: FootLoad, noise_mn: float, rng: random.Random) -> FSRReading:
     """The board's registers for a foot load: cells with noise, and the centre of pressure."""
     fx = load.cop_x / PAD_X_MM
     fy = load.cop_y / PAD_Y_MM
@@ -160,11 +184,4 @@ def fsr_reading(load: FootLoad, noise_mn: float, rng: random.Random) -> FSRReadi
     for sx, sy in CELL_CORNERS:
         mn = load.force * 1000.0 * (1 + sx * fx) * (1 + sy * fy) / 4.0 + rng.gauss(0.0, noise_mn)
         cells.append(0 if mn < MIN_CELL_MN else min(round(mn), limit))
-    total = sum(cells)
-    if not total:
-        return FSRReading(tuple(cells), fsr_table.NO_LOAD, fsr_table.NO_LOAD)
-    front = sum(c for c, (sx, _) in zip(cells, CELL_CORNERS) if sx > 0)
-    left = sum(c for c, (_, sy) in zip(cells, CELL_CORNERS) if sy > 0)
-    x = CENTRE_BYTE + CENTRE_BYTE * (2 * front - total) / total
-    y = CENTRE_BYTE + CENTRE_BYTE * (2 * left - total) / total
-    return FSRReading(tuple(cells), round(_clamp(x, 0, MAX_BYTE)), round(_clamp(y, 0, MAX_BYTE)))
+    return board_reading(side, (cells[0], cells[1], cells[2], cells[3]))

@@ -68,7 +68,8 @@ class PtyServer:
                 elif not present and self._master is not None:
                     self._unplug()
                 self._deliver(now)
-                for key, events in self._selector.select(self._timeout(now)):
+                tick_at = self.robot.tick(now)
+                for key, events in self._selector.select(self._timeout(now, tick_at)):
                     if key.fd == self._wake_r:
                         os.read(self._wake_r, _READ_CHUNK)
                     elif events & selectors.EVENT_READ:
@@ -82,10 +83,11 @@ class PtyServer:
             os.close(self._wake_r)
             os.close(self._wake_w)
 
-    def _timeout(self, now: float) -> float | None:
-        """Seconds until something is due: the next reply, or an unplug window edge."""
+    def _timeout(self, now: float, tick_at: float) -> float | None:
+        """Seconds until something is due: the next reply, an unplug window edge, or the next
+        tick of a wall-clock body (`tick_at`)."""
         robot = self.robot
-        due = [robot.start + robot.faults.next_unplug_edge(now - robot.start)]
+        due = [robot.start + robot.faults.next_unplug_edge(now - robot.start), tick_at]
         if self._wire:
             due.append(self._wire[0].at)
         soonest = min(due)

@@ -23,17 +23,30 @@ is not executed; the addressed device answers it with the CHECKSUM bit (no data)
 Return Level would let it answer that instruction. Two devices with one ID both execute what is
 sent to that ID and answer at once; their replies collide (bytes AND-ed, a dominant 0) as they
 would on the wire. An incomplete instruction is dropped after RX_IDLE_S of silence.
+
+The body: by default the servos follow their own first-order model (darwind.sim.devices) and the
+feet the kinematic load model (darwind.sim.feet); a `Body` plugged in instead (the MuJoCo robot,
+darwind.sim.physics.backend.PhysicsBackend; `SimConfig.physics` builds one) moves the joints and
+feeds the IMU and the FSR boards, behind the same devices and the same bus. Its clock is the
+bus's: each SYNC_WRITE and each BULK_READ (the two transactions of the host's cycle) first
+brings the body to the request's time with the commands the registers held until then
+(lockstep: nothing moves between cycles, so with a simulated clock a run is deterministic and
+as fast as the CPU allows). A wall-clock body also moves on between requests: the transport
+calls `tick` when nothing arrives (a robot left alone still falls over).
 """
 
 from __future__ import annotations
 
+import math
 import random
 from dataclasses import dataclass
+from typing import Protocol
 
 from darwind.cpg.conventions import JOINTS as LEG_JOINTS
 from darwind.cpg.conventions import SIDES
 from darwind.robot.convert import ServoMap
 from darwind.robot.joints import LEFT, RIGHT, leg_joint
+from darwind.robot.sensors import ImuCounts
 from darwind.sim.config import ALL, Rate, SimConfig
 from darwind.sim.devices import DEFAULT_FIRMWARE, CM730Board, Device, FSRBoard, MX28Servo
 from darwind.sim.feet import FSRReading, foot_loads, fsr_reading
@@ -46,6 +59,7 @@ BITS_PER_BYTE = 10      # 8N1
 RX_IDLE_S = 0.010       # an instruction still incomplete after this much silence is dropped
 _OVERHEAD = 6           # FF FF ID LEN CODE .. CHECKSUM
 _BROADCAST_EFFECTS = (Instruction.WRITE, Instruction.REG_WRITE, Instruction.ACTION)
+_CYCLE = (Instruction.SYNC_WRITE, Instruction.BULK_READ)   # the host's cycle: a body moves on
 
 
 @dataclass(frozen=True, slots=True)
@@ -55,6 +69,35 @@ class Reply:
     at: float
     data: bytes
     device_id: int
+
+
+@dataclass(frozen=True, slots=True)
+class ServoState:
+    """One joint as a body reports it, in MX-28 register words: position 0..4095, speed and load
+    magnitudes 0..1023 with bit 10 set for the clockwise (count-decreasing) sense."""
+
+    position: int
+    speed: int
+    load: int
+
+
+class Body(Protocol):
+    """A physical robot behind the devices: it obeys the servo registers and feeds the sensors."""
+
+    wall_clock: bool   # also moves on between requests (`SimulatedRobot.tick`)
+    tick_s: float      # how often the transport should call `tick` when it is a wall clock
+
+    def advance(self, robot: SimulatedRobot, t: float) -> None:
+        """Move to bus time `t` holding the commands in the robot's servo registers."""
+
+    def servo_state(self, servo_id: int) -> ServoState:
+        """The joint of servo `servo_id` (1..20) now."""
+
+    def fsr(self, side: str) -> FSRReading:
+        """What the FSR board under the foot on `side` reads now."""
+
+    def imu_counts(self) -> ImuCounts:
+        """The CM-730's gyro and accelerometer words now."""
 
 
 class ManualClock:
@@ -80,8 +123,14 @@ class SimulatedRobot:
     """
 
     def __init__(self, config: SimConfig | None = None, *, start: float = 0.0,
-                 baudrate: float = 1_000_000) -> None:
+                 baudrate: float = 1_000_000, body: Body | None = None) -> None:
+        """The robot as `config` says; `body` moves it (default: a physics body when
+        `config.physics`, else the servos' own model and the kinematic feet)."""
         self.config = config if config is not None else SimConfig()
+        if body is None and self.config.physics:
+            from darwind.sim.physics.backend import PhysicsBackend  # needs the [sim] extra
+            body = PhysicsBackend.from_config(self.config)
+        self.body = body
         self.faults = self.config.faults
         self.start = start
         self.baudrate = baudrate          # the host's bit rate; devices at another one are deaf
@@ -145,10 +194,23 @@ class SimulatedRobot:
         return not self.faults.vanished(device.robot_id, t - self.start) and \
             device.hears(self.baudrate)
 
-    def advance(self, t: float) -> None:
-        """Advance every servo's physical state to `t`."""
+    def advance(self, t: float, cycle: bool = False) -> None:
+        """Advance every servo's physical state to `t`; a `cycle` request (SYNC_WRITE,
+        BULK_READ) or a wall-clock body first brings the body there."""
+        body = self.body
+        if body is not None and (cycle or body.wall_clock):
+            body.advance(self, t)
         for servo in self.servos.values():
             servo.update(t)
+
+    def tick(self, now: float) -> float:
+        """No traffic: let a wall-clock body move on to `now`; return when to tick next (inf:
+        never, the body is lockstep or absent)."""
+        body = self.body
+        if body is None or not body.wall_clock:
+            return math.inf
+        self.advance(now)
+        return now + body.tick_s
 
     def leg_angles(self, side: str) -> dict[str, float]:
         """One leg's joint-space angles (degrees) from where its servos physically are."""
@@ -160,8 +222,10 @@ class SimulatedRobot:
     def foot_reading(self, side: str, t: float) -> FSRReading:
         """What the FSR board under one foot measures at `t`."""
         self.advance(t)
+        if self.body is not None:
+            return self.body.fsr(side)
         loads = foot_loads(self.leg_angles(RIGHT), self.leg_angles(LEFT))
-        return fsr_reading(loads[side], self.config.fsr_noise, self._fsr_rng)
+        return fsr_reading(side, loads[side], self.config.fsr_noise, self._fsr_rng)
 
     # --- the bus ---------------------------------------------------------------------------
 
@@ -189,8 +253,8 @@ class SimulatedRobot:
                                 replies) or t
             return t
         t += (len(item.params) + _OVERHEAD) * self.byte_time
-        self.advance(t)
         code, params = item.code, item.params
+        self.advance(t, cycle=item.id == BROADCAST_ID and code in _CYCLE)
         if item.id == BROADCAST_ID:
             if code == Instruction.SYNC_WRITE:
                 self._sync_write(params, t)

@@ -14,6 +14,7 @@ import numpy as np  # noqa: E402
 
 from darwind.robot.joints import BY_NAME, JOINTS  # noqa: E402
 from darwind.sim.physics import facts as F  # noqa: E402
+from darwind.sim.feet import CELL_CORNERS  # noqa: E402
 from darwind.sim.physics.model import (ROBOT, WORLD, Ball, Scene, ServoModel,  # noqa: E402
                                        build_mjcf, fsr_site)
 
@@ -192,7 +193,7 @@ def test_fsr_sites_cover_the_four_corners_of_each_sole(model):
     for side, prefix in (("left", "l_"), ("right", "r_")):
         sole = model.geom(f"{prefix}foot_0").id
         centre = data.geom_xpos[sole]
-        for k, (fwd, left) in enumerate(F.FSR_CELL_CORNERS, start=1):
+        for k, (fwd, left) in enumerate(CELL_CORNERS, start=1):
             site = model.site(fsr_site(side, k)).id
             offset = data.site_xpos[site] - centre
             assert offset[0] * fwd > 0.02 and offset[1] * left > 0.01

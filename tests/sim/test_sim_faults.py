@@ -8,6 +8,7 @@ import pytest
 from sim_helpers import Wire, robot
 
 from darwind.sim import ALL, Rate, SimConfig, Window, config_from_options
+from darwind.sim.config import Fall
 from protocol import Packet
 from protocol import instructions as ins
 from protocol.errors import StatusError
@@ -154,7 +155,7 @@ def test_options_parse_into_the_fault_config() -> None:
         "seed": ["9"], "drop": ["7:0.25,9:1/4"], "corrupt": ["*:0.01"], "delay_us": ["20"],
         "delay": ["200:5"], "errors": ["7:OVERLOAD|OVERHEATING", "8:0x01"],
         "vanish": ["9", "10@1.5-3"], "unplug": ["4-6"], "firmware": ["11:29"], "power": ["on"],
-        "voltage": ["11.1"], "boot_ms": ["300"]})
+        "voltage": ["11.1"], "boot_ms": ["300"], "fall": ["Forward@2.5"]})
     faults = config.faults
     assert config.seed == 9 and config.power and config.voltage == 11.1
     assert config.boot_s == pytest.approx(0.3)
@@ -165,6 +166,8 @@ def test_options_parse_into_the_fault_config() -> None:
     assert faults.vanish == {9: [Window()], 10: [Window(1.5, 3.0)]}
     assert faults.unplug == [Window(4.0, 6.0)]
     assert config.firmware == {11: 29}
+    assert faults.fall == Fall("forward", 2.5)
+    assert config_from_options({"fall": ["sideways"]}).faults.fall == Fall("sideways", 0.0)
     assert SimConfig().faults == type(faults)()
 
 
@@ -172,7 +175,8 @@ def test_options_parse_into_the_fault_config() -> None:
     ("drop", "7:1.5", "outside 0..1"), ("drop", "7:1/0", "N >= 1"), ("drop", "7", "ID:RATE"),
     ("errors", "7:FOO", "unknown status bit"), ("vanish", "9@3-1", "ends before"),
     ("delay", "300:5", "out of range"), ("firmware", "111:29", "servos 1..20"),
-    ("firmware", "3:26", "predates 4096-step"),
+    ("firmware", "3:256", "one-byte register"), ("fall", "up@2", "not one of forward"),
+    ("fall", "forward@-1", "before the robot started"), ("fall", "forward@soon", "DIR"),
     ("power", "maybe", "on or off"), ("nonsense", "1", "unknown simulator option")])
 def test_bad_options_are_refused_with_a_message_naming_them(name: str, value: str,
                                                            words: str) -> None:

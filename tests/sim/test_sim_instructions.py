@@ -309,6 +309,12 @@ def test_firmware_29_servo_has_p_and_d_swapped() -> None:
     assert wire.one(ins.read(11, new["p_gain"].address, 1)).params == b"\x00"  # D at 28
 
 
+def test_a_servo_with_firmware_too_old_for_darwind_still_answers_and_says_so() -> None:
+    wire = Wire(robot(power="on", firmware="9:26"))
+    assert wire.read(9, "firmware_version") == 26
+    assert wire.write(9, "led", 1) == 0
+
+
 def test_devices_at_another_baud_rate_hear_nothing() -> None:
     wire = powered()
     wire.robot.baudrate = 57_600

@@ -8,7 +8,11 @@ import statistics
 import pytest
 from sim_helpers import Wire, powered, robot
 
-from darwind.sim.feet import GRAVITY, ROBOT_MASS_KG
+from darwind.sim.config import FALL_S
+from darwind.sim.devices import GYRO_DPS_PER_COUNT
+from darwind.robot.calibration import load_calibration
+from darwind.robot.sensors import FootDecoder, FootLoad
+from darwind.sim.feet import BOARD_AXES, GRAVITY, ROBOT_MASS_KG
 from protocol import instructions as ins
 from protocol.tables import cm730, fsr
 
@@ -101,18 +105,35 @@ def test_rolling_both_legs_moves_the_weight_over_one_foot() -> None:
     assert left / WEIGHT_MN == pytest.approx(shares[2], abs=0.01)
 
 
+_CALIBRATION = load_calibration()   # calibration/default.yaml, as the daemon reads it
+_DECODERS = {fsr.RIGHT_ID: FootDecoder(_CALIBRATION.fsr.right),
+             fsr.LEFT_ID: FootDecoder(_CALIBRATION.fsr.left)}
+
+
+def _decoded(feet: dict[int, tuple[list[int], int, int]], board: int) -> FootLoad:
+    """A board's registers as the daemon decodes them with the default calibration (mm, x toes,
+    y robot's left)."""
+    cells, x, y = feet[board]
+    return _DECODERS[board].decode(b"".join(c.to_bytes(2, "little") for c in cells)
+                                   + bytes((x, y)))
+
+
+def test_the_simulated_boards_axes_are_the_default_calibrations() -> None:
+    for side, foot in (("right", _CALIBRATION.fsr.right), ("left", _CALIBRATION.fsr.left)):
+        assert BOARD_AXES[side] == (foot.cop_x_sign, foot.cop_y_sign)
+
+
 def test_rolling_far_enough_unloads_the_other_foot_completely() -> None:
     feet = _feet(_rolled(16.0))
     assert feet[fsr.LEFT_ID] == ([0, 0, 0, 0], fsr.NO_LOAD, fsr.NO_LOAD)
     assert sum(feet[fsr.RIGHT_ID][0]) == pytest.approx(WEIGHT_MN, rel=0.01)
-    _, _, y = feet[fsr.RIGHT_ID]
-    assert y < 127          # the centre of mass has passed the sole's centre: it presses outward
+    # the centre of mass has passed the sole's centre: it presses outward (the right foot's right)
+    assert _decoded(feet, fsr.RIGHT_ID).cop_y_mm < 0
 
 
 def test_a_lone_ankle_roll_tilts_its_sole_onto_an_edge() -> None:
     feet = _feet(_posed({"R_ankle_roll": 6}))       # lifts the right sole's outer edge
-    _, _, y = feet[fsr.RIGHT_ID]
-    assert y > 127 + 100                             # inner (left) edge carries it
+    assert _decoded(feet, fsr.RIGHT_ID).cop_y_mm > 15.0   # inner (left) edge carries it
 
 
 def test_a_leg_shortened_by_hip_and_knee_flexion_lifts_its_foot() -> None:
@@ -129,7 +150,8 @@ def test_a_leg_shortened_by_hip_and_knee_flexion_lifts_its_foot() -> None:
 
 def test_soles_pitched_apart_stand_on_heel_and_toes() -> None:
     feet = _feet(_posed({"L_ankle_pitch": 12}))      # left toes up relative to the right sole
-    assert feet[fsr.LEFT_ID][1] < feet[fsr.RIGHT_ID][1] - 100
+    assert _decoded(feet, fsr.LEFT_ID).cop_x_mm < -10.0      # the left foot on its heel
+    assert _decoded(feet, fsr.RIGHT_ID).cop_x_mm > 25.0      # the right on its toes
 
 
 def _gait(phase_left: float) -> dict[str, float]:
@@ -176,3 +198,32 @@ def test_a_walking_pattern_unloads_each_foot_in_its_swing_phase() -> None:
     # the left foot is loaded and unloaded once per cycle: two cycles, four changes
     lefts = [l > WEIGHT_MN / 2 for _, _, l in settled]
     assert sum(a != b for a, b in zip(lefts, lefts[1:])) == 4
+
+
+@pytest.mark.parametrize("direction, axis, sign, gyro", [
+    ("forward", "accel_y", -1, "gyro_y"), ("backward", "accel_y", +1, "gyro_y"),
+    ("sideways", "accel_x", -1, "gyro_x")])
+def test_a_fall_turns_gravity_to_lying_and_the_gyro_reads_the_rotation(
+        direction: str, axis: str, sign: int, gyro: str) -> None:
+    wire = Wire(robot(power="on", imu_noise="0", fall=f"{direction}@1.0"))
+    upright = _imu(wire)
+    assert (upright[axis], upright["accel_z"]) == (512, 512 + ONE_G)
+    wire.now = 1.0 + FALL_S / 2                    # half-way in time, a quarter of the angle
+    midway = _imu(wire)
+    tilt = math.pi / 8
+    assert midway[axis] == pytest.approx(512 + sign * ONE_G * math.sin(tilt), abs=1)
+    assert midway["accel_z"] == pytest.approx(512 + ONE_G * math.cos(tilt), abs=1)
+    rate_dps = math.degrees(math.pi * 0.5 / FALL_S)
+    assert abs(midway[gyro] - 512) == pytest.approx(rate_dps / GYRO_DPS_PER_COUNT, abs=1)
+    wire.now = 1.0 + FALL_S + 0.1                  # lying still
+    lying = _imu(wire)
+    assert lying[axis] == 512 + sign * ONE_G and lying["accel_z"] == 512
+    assert lying["gyro_x"] == lying["gyro_y"] == lying["gyro_z"] == 512
+    other = "accel_x" if axis == "accel_y" else "accel_y"
+    assert lying[other] == 512
+
+
+def test_the_fall_saturates_the_gyro_just_before_impact() -> None:
+    wire = Wire(robot(power="on", imu_noise="0", fall="forward@0.5"))
+    wire.now = 0.5 + FALL_S * 0.99
+    assert _imu(wire)["gyro_y"] == cm730.CM730["gyro_y"].limit

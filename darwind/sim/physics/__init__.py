@@ -16,7 +16,15 @@ libosmesa6). Import this package before anything imports ``mujoco``.
 from __future__ import annotations
 
 import ctypes.util
+import importlib.util
 import os
+
+INSTALL_HINT = "pip install -e '.[sim]'"
+
+
+def available() -> bool:
+    """Whether MuJoCo can be imported (the [sim] extra is installed), without importing it."""
+    return importlib.util.find_spec("mujoco") is not None
 
 
 def _choose_gl_backend() -> None:

@@ -14,8 +14,8 @@ semantics; this is the body behind them):
 - FSR boards: ``fsr(side)`` -> darwind.sim.feet.FSRReading, four cells in mN (noise added, below
   the 0.493 N a cell can measure reads 0) and the board's centre-of-pressure bytes, computed from
   the cells as the board would (127 + 127 * (F_plus - F_minus) / F, 0..254, 255 when no cell
-  reads). Each board's X/Y sense is facts.FSR_BOARD_AXES, which is calibration/default.yaml's, so
-  darwind.robot.sensors with the default calibration decodes the true side of the load.
+  reads): darwind.sim.feet.board_reading, the one simulated board (cell order, X/Y sense
+  calibration/default.yaml's) shared with the kinematic robot.
 - CM-730 IMU: ``imu_counts()`` -> darwind.robot.sensors.ImuCounts, 10-bit words centred at 512:
   accelerometer 128 counts per g (+/-4 g), gyro 1/SensorModel.gyro_dps_per_count counts per deg/s
   (calibration/default.yaml's 0.9765625 deg/s per count, +/-500 deg/s), each axis with a fixed
@@ -46,7 +46,7 @@ from darwind.cpg import Cpg
 from darwind.robot.joints import CPG_TARGET_JOINTS, JOINTS, LEFT, RIGHT
 from darwind.robot.postures import POSTURES
 from darwind.robot.sensors import ImuCounts
-from darwind.sim.feet import FSRReading
+from darwind.sim.feet import FSRReading, board_reading
 from darwind.sim.physics import facts as F
 from darwind.sim.physics.model import (CAMERA_FOLLOW, CAMERA_HEAD, P_GAIN_DEFAULT, Scene,
                                        ServoModel, build_mjcf, fsr_site)
@@ -62,8 +62,6 @@ TORQUE_LIMIT_MAX = MX28["torque_limit"].limit  # 1023
 RPM_PER_SPEED_UNIT = MX28["present_speed"].scale   # 0.114
 IMU_MAX = 1023
 IMU_CENTRE = 512
-FSR_CENTRE = (fsr_table.NO_LOAD - 1) // 2     # 127
-FSR_MAX_BYTE = fsr_table.NO_LOAD - 1          # 254
 FSR_CELL_LIMIT = fsr_table.FSR["fsr1"].limit  # 65535 mN
 SETTLE_CLEARANCE_M = 0.0005                   # the lowest sole corner starts this high
 SETTLE_S = 0.5                                # reset() lets the robot come to rest this long
@@ -130,6 +128,7 @@ class PhysicsBody:
         self._accel_bias = self._rng.normal(0.0, sensors.accel_bias_sigma, 3)
         self._mech_damping = servo.damping
         self._settings: _Settings | None = None
+        self._push: tuple[np.ndarray, float] | None = None   # force (N, world), until (s)
         self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
         self.reset(pose)
 
@@ -171,6 +170,8 @@ class PhysicsBody:
                      for c in self._box_corners(g))
         d.qpos[2] = (SETTLE_CLEARANCE_M - lowest) / floor_normal[2]
         self._settings = None
+        self._push = None
+        d.xfrc_applied[:] = 0.0
         self.step(SETTLE_S, self.counts_for(pose), [P_GAIN_DEFAULT] * len(JOINTS),
                   [True] * len(JOINTS))
         d.time = 0.0
@@ -196,7 +197,25 @@ class PhysicsBody:
             raise ValueError(f"dt {dt!r} s is not a whole number of {self.model.opt.timestep} s "
                              f"timesteps")
         self._command(goals, p_gains, torque_enable, torque_limits)
-        mujoco.mj_step(self.model, self.data, nstep=n)
+        if self._push is not None:
+            force, until = self._push
+            pushed = min(n, math.ceil((until - self.time) / self.model.opt.timestep - 1e-9))
+            if pushed > 0:
+                self.data.xfrc_applied[self._torso, 0:3] = force
+                mujoco.mj_step(self.model, self.data, nstep=pushed)
+                n -= pushed
+            if self.time >= until - 1e-12:
+                self.data.xfrc_applied[self._torso, 0:3] = 0.0
+                self._push = None
+        if n:
+            mujoco.mj_step(self.model, self.data, nstep=n)
+
+    def push(self, force_n: Sequence[float], duration_s: float) -> None:
+        """A scene disturbance: a hand pushes the trunk's centre of mass with `force_n` (world
+        frame x, y, z in N) for `duration_s` from now, an impulse of force x duration (N s)."""
+        if duration_s <= 0:
+            raise ValueError(f"push duration must be positive, got {duration_s} s")
+        self._push = (np.asarray(force_n, dtype=float), self.time + duration_s)
 
     def _command(self, goals: Sequence[int], p_gains: Sequence[int],
                  torque_enable: Sequence[bool], torque_limits: Sequence[int] | None) -> None:
@@ -245,20 +264,7 @@ class PhysicsBody:
         noisy = force_mn + self._rng.normal(0.0, self.sensors.fsr_noise_mn, 4)
         cells = [0 if c < self.sensors.fsr_min_cell_mn else min(int(round(c)), FSR_CELL_LIMIT)
                  for c in noisy]
-        total = sum(cells)
-        if not total:
-            return FSRReading((cells[0], cells[1], cells[2], cells[3]), fsr_table.NO_LOAD,
-                              fsr_table.NO_LOAD)
-        x_fwd, y_left = F.FSR_BOARD_AXES[side]
-        plus_x = sum(c for c, (fwd, _) in zip(cells, F.FSR_CELL_CORNERS) if fwd == x_fwd)
-        plus_y = sum(c for c, (_, left) in zip(cells, F.FSR_CELL_CORNERS) if left == y_left)
-        return FSRReading((cells[0], cells[1], cells[2], cells[3]),
-                          self._cop_byte(plus_x, total), self._cop_byte(plus_y, total))
-
-    @staticmethod
-    def _cop_byte(plus: int, total: int) -> int:
-        value = FSR_CENTRE + FSR_CENTRE * (2 * plus - total) / total
-        return int(round(min(max(value, 0), FSR_MAX_BYTE)))
+        return board_reading(side, (cells[0], cells[1], cells[2], cells[3]))
 
     def imu_counts(self) -> ImuCounts:
         """The CM-730's gyro and accelerometer words now (10-bit, 512 = zero), bias and noise in."""
@@ -322,6 +328,13 @@ class PhysicsBody:
     def truth_upright(self) -> float:
         """TEST ORACLE: cosine of the torso's tilt from vertical (1 upright, 0 lying)."""
         return float(self.data.xmat[self._torso][8])
+
+    def truth_sole_height(self, side: str) -> float:
+        """TEST ORACLE: how far the lowest corner of the sole on `side` is above the floor, m."""
+        geom = self._feet[0 if side == RIGHT else 1]
+        slope = math.radians(self.scene.slope_deg)
+        normal = np.array([-math.sin(slope), 0.0, math.cos(slope)])
+        return min(float(np.dot(c, normal)) for c in self._box_corners(geom))
 
     def truth_foot_force(self, side: str) -> float:
         """TEST ORACLE: the noiseless total normal force on the sole on `side`, N."""

@@ -138,13 +138,8 @@ SOLE = Box((0.105, 0.066, 0.013), (-0.001, 0.011, -0.027))  # left foot, in the 
 # (MuJoCo's box-plane contacts, +/-52.5 x +/-33 mm about the sole centre); darwind.robot.sensors
 # assumes a +/-40 x +/-21 mm cell rectangle when it turns the board's bytes into millimetres, so
 # the daemon reads this model's centre of pressure about 0.76 x / 0.64 x of its true offset.
-# Cell order FSR1..FSR4 as (forward sign, left sign) in the foot frame, the same on both feet:
-# front-left, front-right, rear-right, rear-left (darwind/sim/feet.py's choice; UNCONFIRMED).
-FSR_CELL_CORNERS: tuple[tuple[int, int], ...] = ((1, 1), (1, -1), (-1, -1), (-1, 1))
-# Which way each board's FSR_X and FSR_Y grow, as (forward sign, left sign) of +X and +Y:
-# calibration/default.yaml's cop_x_sign / cop_y_sign (NUbots' reading; UNCONFIRMED on hardware):
-# right board X toward the toes, Y toward the right; left board X toward the heel, Y to the left.
-FSR_BOARD_AXES = {"right": (1, -1), "left": (-1, 1)}
+# Cell order FSR1..FSR4 and each board's X/Y sense are the simulated board's, defined once in
+# darwind/sim/feet.py (CELL_CORNERS, BOARD_AXES) for the kinematic and the physics robot alike.
 
 # --- links (left side; masses: WB physics nodes, identical in R2023b and 8.3) --------------------
 

@@ -35,6 +35,7 @@ import math
 from dataclasses import dataclass
 
 from darwind.robot.joints import BY_NAME, JOINTS, Joint
+from darwind.sim.feet import CELL_CORNERS
 from darwind.sim.physics import facts as F
 from darwind.sim.physics.facts import Box, Link, Sphere, Vec3
 
@@ -149,7 +150,7 @@ def _fsr_sites(side: str, mirror: bool) -> list[str]:
     margin = 0.003
     hx, hy = sx / 4.0 + margin / 2.0, sy / 4.0 + margin / 2.0
     sites = []
-    for k, (fwd, left) in enumerate(F.FSR_CELL_CORNERS, start=1):
+    for k, (fwd, left) in enumerate(CELL_CORNERS, start=1):
         pos = (cx + fwd * hx, cy + left * hy, cz - sz / 2.0)
         sites.append(f'<site name="{fsr_site(side, k)}" type="box" size="{_v((hx, hy, 0.004))}" '
                      f'pos="{_v(pos)}" rgba="1 0.5 0 0.3"/>')

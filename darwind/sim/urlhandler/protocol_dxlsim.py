@@ -2,10 +2,10 @@
 
 URL: ``dxlsim://[NAME][?option=value&...]``. The options are those of darwind.sim.config
 (``seed``, ``power``, ``firmware``, ``drop``, ``corrupt``, ``delay_us``, ``delay``, ``errors``,
-``vanish``, ``unplug``, ...), e.g. ``dxlsim://?seed=1&drop=7:0.5&errors=7:OVERLOAD``, plus
-``timing=real|instant``. With a NAME the robot is kept in `ROBOTS` under it, so opening the same
-URL again (the daemon reopening its port after an unplug) reaches the same robot, servos still
-where they were; options then apply only when the robot is first created.
+``vanish``, ``unplug``, ``fall``, ...), e.g. ``dxlsim://?seed=1&drop=7:0.5&errors=7:OVERLOAD``,
+plus ``timing=real|instant``. With a NAME the robot is kept in `ROBOTS` under it, so opening the
+same URL again (the daemon reopening its port after an unplug) reaches the same robot, servos
+still where they were; options then apply only when the robot is first created.
 
 Open it with ``darwind.sim.register_url_handler()`` then
 ``serial.serial_for_url("dxlsim://", baudrate=1000000, timeout=...)``. The bus runs at the port's

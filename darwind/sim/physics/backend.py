@@ -1,0 +1,86 @@
+"""The MuJoCo body plugged into the simulated bus: `SimulatedRobot(config, body=PhysicsBackend(...))`.
+
+darwind.sim.robot.SimulatedRobot keeps the devices, registers and wire timing; this adapter makes
+its `Body` a darwind.sim.physics.body.PhysicsBody: at each of the host's cycle requests
+(SYNC_WRITE, BULK_READ; or on every tick with a wall clock) it reads every servo's Goal
+Position, P Gain, Torque Enable (with DXL power) and Torque Limit from the registers, steps the
+physics to the request's bus time in whole physics steps holding those commands, and keeps the
+joints' present position/speed/load for the servos to publish. The FSR boards and the CM-730's
+IMU read the body at the moment they are read.
+
+The physics clock starts at the first cycle request: until the host begins its cycle the robot
+stands where it was put (PhysicsBody.reset: settled on its feet, as a person would hold it), so
+however long the host takes to open the port and boot the servos, its first cycle finds the
+robot at rest. Ground truth stays on `body` (a PhysicsBody: truth_* oracles, push, render_*):
+the bus never serves it, so nothing that talks to the robot can read it.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+from darwind.robot.sensors import ImuCounts
+from darwind.sim.feet import FSRReading
+from darwind.sim.physics.body import SERVO_IDS, PhysicsBody
+from darwind.sim.physics.model import Ball, Scene
+from darwind.sim.robot import ServoState
+
+if TYPE_CHECKING:
+    from darwind.sim.config import SimConfig
+    from darwind.sim.robot import SimulatedRobot
+
+WALL_TICK_S = 0.004   # a wall-clock body moves on at least this often between requests
+
+
+class PhysicsBackend:
+    """A PhysicsBody behind the simulated robot's devices (the `Body` of darwind.sim.robot)."""
+
+    def __init__(self, body: PhysicsBody, *, wall_clock: bool = False) -> None:
+        self.body = body
+        self.wall_clock = wall_clock
+        self.tick_s = WALL_TICK_S
+        self._t0: float | None = None     # bus time of physics time 0: the first cycle request
+        self._state: dict[int, ServoState] = {}
+        self._publish()
+
+    @classmethod
+    def from_config(cls, config: SimConfig) -> PhysicsBackend:
+        """The body `config` describes: its scene (slope, ball), seed and clock."""
+        ball = Ball(position=config.ball) if config.ball is not None else None
+        scene = Scene(slope_deg=config.slope_deg, ball=ball)
+        return cls(PhysicsBody(scene, seed=config.seed),
+                   wall_clock=config.physics_clock == "wall")
+
+    def advance(self, robot: SimulatedRobot, t: float) -> None:
+        """Step the physics to bus time `t` (whole steps) with the servo registers' commands."""
+        if self._t0 is None:
+            self._t0 = t
+        body = self.body
+        step = body.model.opt.timestep
+        n = math.floor((t - self._t0 - body.time) / step + 1e-6)
+        if n < 1:
+            return
+        servos = [robot.servos[i] for i in SERVO_IDS]
+        body.step(n * step, [s.get("goal_position") for s in servos],
+                  [s.get("p_gain") for s in servos], [s.torque_active(t) for s in servos],
+                  [s.get("torque_limit") for s in servos])
+        self._publish()
+
+    def _publish(self) -> None:
+        body = self.body
+        self._state = {i: ServoState(p, v, f) for i, p, v, f in
+                       zip(SERVO_IDS, body.present_position(), body.present_speed(),
+                           body.present_load())}
+
+    def servo_state(self, servo_id: int) -> ServoState:
+        """Servo `servo_id`'s joint after the last step."""
+        return self._state[servo_id]
+
+    def fsr(self, side: str) -> FSRReading:
+        """The FSR board under the foot on `side`, read now (with its noise)."""
+        return self.body.fsr(side)
+
+    def imu_counts(self) -> ImuCounts:
+        """The CM-730's IMU words, read now (with bias and noise)."""
+        return self.body.imu_counts()
