@@ -68,7 +68,9 @@ ball:
   min_area_pct: 0.07
   max_area_pct: 30.0
 
-# Camera controls set at start-up (ROBOTIS LinuxCamera defaults); -1 = driver default.
+# Camera controls set at start-up (ROBOTIS LinuxCamera defaults), raw V4L2 values
+# (`v4l2-ctl -L`); -1 = driver default. As ROBOTIS does, a manual exposure or gain sets auto
+# exposure to manual and a manual white_balance switches auto white balance off.
 camera:
   exposure: 1000
   gain: 255

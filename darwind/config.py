@@ -61,7 +61,8 @@ class GaitSection:
 class SafetySection:
     safe_state: str = _key(Choice(("crouch", "torque_off")), "after a fall, an estop or a "
                            "fatal fault")
-    safe_move_s: float = _key(Number(float, 0.1, 5.0, "s"), "time to reach the crouch")
+    safe_move_s: float = _key(Number(float, 0.1, 5.0, "s"), "time to reach the crouch (not "
+                              "speed-limited: after a fall it must not wait)")
     shutdown_timeout_s: float = _key(Number(float, 0.5, 30.0, "s"), "SIGTERM: longest wait "
                                      "for the walk to ramp down")
     fall_forward_g: float = _key(Number(float, -1.5, 0.0, "g"), "mean accel Y below this: "

@@ -22,12 +22,14 @@ import signal
 import sys
 import threading
 import time
+import urllib.parse
 from contextlib import ExitStack
 from typing import Any
 
 from darwind import __version__
 from darwind.bus import Bus, BusError, PortGone, open_port
 from darwind.config import ConfigError, DaemonConfig, load_config
+from darwind.control.server import ControlServer, ServerError, socket_path
 from darwind.loop import Loop
 from darwind.mailbox import Inbox, Latest
 from darwind.robot.body import BodyIO
@@ -36,13 +38,48 @@ from darwind.robot.calibration import CalibrationError, load_calibration
 from darwind.robot.joints import JOINTS
 from darwind.systemd_notify import Notifier
 from darwind.telemetry.ring import TelemetryRing
+from darwind.vision.spec import parse_source_spec
 
 log = logging.getLogger("darwind")
 
-SIM_URL = "dxlsim://"
+SIM_URL = "dxlsim://darwind"  # named, so reopening the port reaches the same simulated robot
 REOPEN_INTERVAL_S = 1.0
 THREAD_STACK_BYTES = 512 * 1024  # the socket server, recorder and reader threads need little
 EXIT_OK, EXIT_FAILURE, EXIT_CONFIG, EXIT_STARTUP = 0, 1, 2, 3
+STOP_SIGNALS = {signal.SIGTERM, signal.SIGINT}
+# The loop shares the interpreter lock with the socket server's, the recorder's and vision's
+# threads; one holding it is asked to let go only after the switch interval, 5 ms by default:
+# most of a cycle. 0.5 ms bounds what a burst of socket work (a full batch of bad requests, a
+# calibration reload) makes a cycle late by: measured p99 lateness 3-4 ms -> 0.7 ms under such
+# bursts, 0.09 -> 0.13 ms without.
+GIL_SWITCH_INTERVAL_S = 0.0005
+
+
+def sim_url(options: str, with_physics: bool = False) -> str:
+    """The port of `--sim`: the built-in robot under one name (a reopened port finds it again,
+    servos where they were, fault windows still on its clock), `--sim-options` as its query.
+
+    `--physics` gives it the MuJoCo body (the [sim] extra). It is not the default yet: in that
+    model the paper's gait with phase regulation on does not walk (README, "The physics-backed
+    robot"), and a first run should show a robot that walks, not one that falls. One log line
+    says which robot it is.
+    """
+    from darwind.sim import config_from_options, physics
+    query = options.lstrip("?")
+    if with_physics:
+        if not physics.available():
+            raise ValueError(f"--physics needs MuJoCo: {physics.INSTALL_HINT}")
+        query = "&".join(filter(None, ("physics=on", query)))
+    try:
+        with_body = config_from_options(urllib.parse.parse_qs(query)).physics
+    except ValueError:      # a bad option: opening the port reports it
+        with_body = False
+    if with_body:
+        log.info("simulated robot: MuJoCo physics body")
+    else:
+        log.info("simulated robot: kinematic (answers like the hardware, no body); "
+                 "--physics for the MuJoCo one")
+    return f"{SIM_URL}?{query}" if query else SIM_URL
 
 
 def enable_realtime(priority: int) -> None:
@@ -81,7 +118,8 @@ class Daemon:
         self.args = args
         self.config = config
         self.calibration = calibration
-        self.port_name = SIM_URL + (args.sim_options or "") if args.sim else args.port
+        self.port_name = (sim_url(args.sim_options or "", args.physics) if args.sim
+                          else args.port)
         self.inbox = Inbox()
         self.vision: Latest = Latest()
         self.ring = TelemetryRing()
@@ -111,49 +149,103 @@ class Daemon:
             self.port = None
 
     def reopen(self) -> Bus | None:
-        """After the port vanished: retry opening it until it is back or a stop is asked."""
+        """After the port vanished: retry opening it until it is back or a stop is asked. The
+        systemd watchdog is fed meanwhile: the daemon is waiting for the robot on purpose, and
+        a restart would only wait for the same port."""
         self.notifier.status("port lost; reopening")
         while not self.stop.is_set():
+            self.notifier.watchdog()
             try:
                 return self.open()
             except (OSError, BusError, ValueError) as exc:
                 log.warning("port %s not back yet (%s); retrying in %.0f s", self.port_name, exc,
                             REOPEN_INTERVAL_S)
-                self.stop.wait(REOPEN_INTERVAL_S)
+                time.sleep(REOPEN_INTERVAL_S)  # not stop.wait(): see _on_signal
         return None
 
     # ---- start-up -----------------------------------------------------------------------------
 
+    def reconnect(self) -> bool:
+        """After the port vanished: reopen it and start the robot again, until that works or a
+        stop is asked (False). The robot comes back standing idle, never walking; one that was
+        in its safe state (fallen, estop, torque off) stays in it."""
+        self.close_port()
+        while True:
+            bus = self.reopen()
+            if bus is None:
+                return False
+            try:
+                loop = self.start_robot(bus)
+            except (StartupError, BusError) as err:
+                log.error("port is back but the robot is not: %s", err)
+                self.close_port()
+                time.sleep(REOPEN_INTERVAL_S)  # not stop.wait(): see _on_signal
+                continue
+            log.info("port back; %s", "the robot stands up again and waits in mode idle"
+                     if loop.mode == "starting" else "the robot stays in its safe state")
+            return True
+
     def start_robot(self, bus: Bus) -> Loop:
-        """Bring the robot up and return a loop that will move it slowly to standing."""
+        """Bring the robot up and return a loop that will move it slowly to standing (after a
+        reconnect from the safe state: a loop that takes the safe state again)."""
         body = BodyIO(self.calibration, JOINTS, feet=True)
         devices, measured = bring_up(bus, body, boot_wait_s=self.config.boot_wait_s,
                                      p_gain=self.config.p_gain)
         loop = self.loop
+        stay_safe = False
         if loop is None:
             loop = Loop(bus, body, self.config.loop_config, inbox=self.inbox, vision=self.vision,
                         ring=self.ring, notifier=self.notifier, on_ready=self._ready)
             loop.stop_requested = self.stop
         else:  # after a reconnect: same loop state and subscribers, fresh body and bus
+            stay_safe = loop.mode == "safe"
             loop.bus, loop.body = bus, body
             loop.cpg.stop()
             loop.cpg.reset()
         loop.devices = devices
-        loop.begin(measured)
-        goals, _ = body.encode(loop.targets)
-        bus.send(goals)           # goal = where each servo is, before torque comes on
-        loop._torque(True)
+        loop.begin(measured, stay_safe)
+        if loop.torque:               # not limp in the safe state
+            goals, _ = body.encode(loop.targets)
+            bus.send(goals)           # goal = where each servo is, before torque comes on
+            loop._torque(True)
         return loop
 
     def _ready(self) -> None:
-        self.notifier.ready(f"standing; mode {self.loop.mode if self.loop else 'idle'}")
+        self.notifier.ready("standing in the offset posture")  # the loop's STATUS= has the mode
+
+    # ---- stopping -----------------------------------------------------------------------------
+
+    def request_stop(self, why: str) -> None:
+        """Begin the shutdown: STOPPING=1 to systemd now, then the loop stops walking, crouches
+        and returns. From the signal handler and the --duration timer; again is a no-op."""
+        if self.stop.is_set():
+            return
+        self.notifier.stopping(f"stopping ({why}): walk ramping down, then crouch")
+        self.stop.set()
+
+    def _on_signal(self, signum: int, _frame: Any) -> None:
+        """SIGTERM/SIGINT. Python runs a handler again inside itself when another signal comes
+        while it runs, and Event.set takes a lock: a second SIGTERM during the first one's set()
+        deadlocked the daemon. So both signals wait while one is handled, and the later one finds
+        the stop requested. (Nothing else on this thread may hold that Event's lock: no wait().)"""
+        held = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
+        try:
+            self.request_stop(signal.Signals(signum).name)
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, held)
 
     # ---- running ------------------------------------------------------------------------------
 
     def run(self) -> int:
         with ExitStack() as stack:
-            signal.signal(signal.SIGTERM, lambda *_: self.stop.set())
-            signal.signal(signal.SIGINT, lambda *_: self.stop.set())
+            for signum in STOP_SIGNALS:
+                stack.callback(signal.signal, signum, signal.signal(signum, self._on_signal))
+            if not self.args.no_socket:
+                try:  # before anything moves: a second daemon must not touch the robot
+                    ControlServer.prepare(socket_path(self.args.socket))
+                except ServerError as exc:
+                    log.error("%s", exc)
+                    return EXIT_CONFIG
             bus = self.open()
             stack.callback(self.close_port)
             try:
@@ -164,9 +256,11 @@ class Daemon:
                 return EXIT_STARTUP
             if self.config.realtime_priority:
                 enable_realtime(self.config.realtime_priority)
+            sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
             self._start_services(stack)
             if self.args.duration:
-                timer = threading.Timer(self.args.duration, self.stop.set)
+                timer = threading.Timer(self.args.duration, self.request_stop,
+                                        (f"--duration {self.args.duration:g} s",))
                 timer.daemon = True
                 timer.start()
             log.info("darwind %s running on %s at %.0f Hz", __version__, self.port_name,
@@ -177,21 +271,10 @@ class Daemon:
                     break
                 except PortGone as exc:
                     log.error("port lost: %s; stopping the loop and reopening", exc)
-                    self.loop._fault("port_lost", str(exc))
-                    self.close_port()
-                    bus = self.reopen()
-                    if bus is None:
+                    self.loop._fault("port_lost", str(exc))  # until it stands again
+                    if not self.reconnect():
                         break
-                    try:
-                        self.start_robot(bus)
-                    except (StartupError, BusError) as err:
-                        log.error("port is back but the robot is not: %s", err)
-                        self.close_port()
-                        bus = None
-                        continue
-                    self.loop._clear("port_lost")
-                    log.info("port back; the robot stands up again and waits in mode idle")
-            self.notifier.stopping("stopping: robot crouched")
+            self.notifier.status("stopped: robot crouched")
             t = self.loop.ticker
             if t is not None:
                 log.info("stopped after %d cycles, %d overruns", t.cycle, t.overruns)
@@ -209,13 +292,15 @@ class Daemon:
         if not self.args.no_socket:
             from darwind.control.service import start_control
             stack.enter_context(start_control(self))
-        if self.args.camera and self.args.camera != "none":
+        if parse_source_spec(self.args.camera).kind != "none":
+            from darwind.vision.calibration import BallThresholds, opencv_controls
             from darwind.vision.process import VisionProcess
             vision = VisionProcess(self.args.camera, self.vision,
-                                   thresholds=self.calibration.ball,
-                                   controls=self.calibration.camera)
+                                   thresholds=BallThresholds.from_settings(self.calibration.ball),
+                                   controls=opencv_controls(self.calibration.camera))
             vision.start()
             stack.callback(vision.stop)
+            self.loop.attach_camera(vision.set_gaze)
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -226,15 +311,21 @@ def _run(args: argparse.Namespace) -> int:
     try:
         config = load_config(args.config)
         calibration = load_calibration(args.calibration)
-    except (ConfigError, CalibrationError) as exc:
+        parse_source_spec(args.camera)  # a bad --camera fails here, before the robot moves
+        if args.physics and not args.sim:
+            raise ValueError("--physics goes with --sim (a real robot has its own physics)")
+        daemon = Daemon(args, config, calibration)
+    except (ConfigError, CalibrationError, ValueError) as exc:
         print(f"darwind run: {exc}", file=sys.stderr)
         return EXIT_CONFIG
-    daemon = Daemon(args, config, calibration)
     try:
         return daemon.run()
     except (OSError, BusError) as exc:
         log.error("%s: %s", daemon.port_name, exc)
         return EXIT_FAILURE
+    except ServerError as exc:  # the socket was taken between the check and the bind
+        log.error("%s", exc)
+        return EXIT_CONFIG
     except Exception:
         log.exception("unexpected error; the robot was put in its safe state")
         return EXIT_FAILURE
@@ -248,6 +339,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                        "/dev/ttyUSB0, a `darwind sim-bus` pty, dxlsim://...)")
     where.add_argument("--sim", action="store_true", help="run against the built-in simulated "
                        "robot (no hardware needed)")
+    p.add_argument("--physics", action="store_true", help="with --sim: the MuJoCo-backed robot "
+                   "(pip install -e '.[sim]')")
     p.add_argument("--sim-options", default="", metavar="QUERY",
                    help="options for --sim as a URL query, e.g. '?seed=1&drop=7:0.1' "
                    "(see `darwind sim-bus --help`)")
@@ -260,6 +353,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "control.sock)")
     p.add_argument("--no-socket", action="store_true", help="do not open the command socket")
     p.add_argument("--camera", default="none", help="none, /dev/videoN, a video/image file, "
-                   "or synthetic[:options]")
+                   "or synthetic[:k=v,...] (e.g. synthetic:x=250,vx=-20: a ball moving left); "
+                   "a camera that fails is reopened every second, and ball following stops "
+                   "while it is gone")
     p.add_argument("--duration", type=float, help="stop by itself after this many seconds")
     p.set_defaults(func=_run)

@@ -13,7 +13,8 @@ Each cycle (DESIGN.md "One cycle"):
 Only this module knows about time. Faults never raise out of a cycle: they set fault bits and
 move the robot to a safe behaviour. Two things do end `run`: the port vanishing (PortGone: the
 daemon reopens it and starts again in a safe state) and a stop request (SIGTERM: walking stops,
-the robot crouches, `run` returns).
+the robot crouches, `run` returns). A later `run` (after a reconnect) keeps the time base: the
+telemetry's time and cycle numbers go on, the gap shows as missing cycles, not as overruns.
 """
 
 from __future__ import annotations
@@ -24,12 +25,12 @@ import math
 import threading
 import time
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any, Callable, Mapping
 
 from darwind.behaviour.ball_follow import BallFollowConfig, BallFollower
 from darwind.behaviour.fall import NONE as NOT_FALLEN, FallDetector, FallThresholds
 from darwind.behaviour.head import HeadConfig, HeadTracker, clamp
-from darwind.bus import Bus
+from darwind.bus import Bus, PortGone
 from darwind.cpg import Cpg
 from darwind.cpg.params import load_preset
 from darwind.mailbox import Inbox, Latest
@@ -40,7 +41,7 @@ from darwind.systemd_notify import Notifier
 from darwind.telemetry.record import EVENT_BITS, FAULT_BITS, MODES, N_VALUES, SLOTS
 from darwind.telemetry.ring import TelemetryRing
 from darwind.ticker import Ticker
-from darwind.vision.observation import Observation
+from darwind.vision.observation import Observation, Status
 from protocol.errors import StatusError
 from protocol.packet import BROADCAST_ID
 from protocol.tables.mx28 import MX28
@@ -53,6 +54,7 @@ STOP_BITS = int(StatusError.OVERLOAD | StatusError.OVERHEATING | StatusError.INP
                 | StatusError.ANGLE_LIMIT)
 MODE_CODE = {name: i for i, name in enumerate(MODES)}
 USER_MODES = ("idle", "walk", "ball_follow", "head_manual")
+VISION_START_S = 10.0  # silence allowed before vision's first message (spawn, imports, open)
 
 
 class CommandError(ValueError):
@@ -140,6 +142,12 @@ class Loop:
         self._errors_seen: dict[int, int] = {}
         self._after_start = "idle"          # the mode to take once standing
         self._shutdown_deadline = 0.0
+        self._reported: tuple[str, int] | None = None  # (mode, faults) systemd was last told
+        self._observation: Observation | None = None   # this cycle's new vision message
+        self._set_gaze: Callable[[float, float], None] | None = None  # set by attach_camera
+        self._gaze_sent = (math.nan, math.nan)
+        self._vision_silence = 0.0
+        self._vision_heard = False
 
     def _contact_from(self, calibration: Any) -> None:
         """Phase regulation's foot-contact levels come from the FSR calibration."""
@@ -166,16 +174,25 @@ class Loop:
             out[pan], out[tilt] = self.config.head.home_deg
         return out
 
-    def move_to(self, end: list[float], min_duration: float) -> None:
-        """Start a slow move from the present targets to `end`, speed-limited."""
+    def move_to(self, end: list[float], min_duration: float, limited: bool = True) -> None:
+        """Start a move from the present targets to `end` taking `min_duration`, longer if
+        `limited` and a joint would go faster than max_joint_speed_dps (the cosine ease peaks at
+        pi/2 times the mean speed, so the widest joint's move gets that much longer)."""
         start = list(self.targets)
         widest = max((abs(b - a) for a, b in zip(start, end)), default=0.0)
-        duration = max(min_duration, widest / self.config.max_joint_speed_dps, self.dt)
-        self._move = Move(start, list(end), duration)
+        slowest = math.pi / 2 * widest / self.config.max_joint_speed_dps if limited else 0.0
+        self._move = Move(start, list(end), max(min_duration, slowest, self.dt))
 
-    def begin(self, measured: list[float]) -> None:
-        """Start-up: hold where the servos are, then move slowly to the standing posture."""
+    def begin(self, measured: list[float], stay_safe: bool = False) -> None:
+        """Start-up: hold where the servos are, then move slowly to the standing posture. With
+        `stay_safe` (the port came back while the robot was in its safe state: fallen, estop)
+        take the safe state again from where the servos are instead of standing up."""
         self.targets[:] = measured
+        if stay_safe:
+            self.enter_safe("the port came back while in the safe state")
+            if self._move is None:          # limp: already where the safe state wants it
+                self._clear("port_lost")
+            return
         self.mode = "starting"
         self.move_to(self.stance(), self.config.startup_move_s)
 
@@ -184,13 +201,14 @@ class Loop:
     def run(self, max_cycles: int | None = None) -> str:
         """Run cycles until a stop request (returns "stopped") or `max_cycles` ("done").
 
-        PortGone propagates: the daemon reopens the port. Any other exception also propagates,
-        after `safe_now` has tried to leave the robot safe.
+        PortGone propagates at once (nothing can be written to a port that is gone): the daemon
+        reopens it. Any other exception also propagates, after `safe_now` has tried to leave the
+        robot safe.
         """
         gc.collect()
         gc.freeze()        # everything built so far is immortal: collections stay short
         gc.disable()       # and happen only when the loop chooses (idle time after a cycle)
-        self.ticker = ticker = Ticker(self.dt)
+        self.ticker = ticker = _next_ticker(self.ticker, self.dt)
         try:
             cycles = 0
             while True:
@@ -203,7 +221,7 @@ class Loop:
                     return "done"
                 if gc.get_count()[0] > 5000 and ticker.deadline + self.dt - time.monotonic() > 0.004:
                     gc.collect(0)
-        except KeyboardInterrupt:
+        except (KeyboardInterrupt, PortGone):
             raise
         except BaseException:
             self.safe_now()
@@ -221,6 +239,7 @@ class Loop:
             except Exception as exc:  # a bad command fails alone; the loop goes on
                 pending.fail(exc)
         self._supervise(frame)
+        self._vision_step()
         self._behave(frame)
         if self.torque and not (self.mode == "safe" and self.config.safe_state == "torque_off"):
             goals, held = self.body.encode(self.targets)
@@ -228,6 +247,7 @@ class Loop:
                 self._fault("servo_error", f"{held} joint targets were not finite; held")
             self.bus.send(goals)
         self._publish(frame, cpu0)
+        self._report()
         self.notifier.keepalive(time.monotonic())
 
     # ---- supervision --------------------------------------------------------------------------
@@ -236,9 +256,17 @@ class Loop:
         bit = FAULT_BITS[name]
         if not self.faults & bit or self.fault_text.get(name) != text:
             log.warning("fault %s: %s", name, text)
-            self.notifier.status(f"fault {name}: {text}")
         self.faults |= bit
         self.fault_text[name] = text
+
+    def _report(self) -> None:
+        """STATUS= for `systemctl status` once the mode or the set of faults has changed: every
+        mode change and fault, from whichever command, supervision or behaviour caused it."""
+        state = (self.mode, self.faults)
+        if state != self._reported:
+            self._reported = state
+            faults = "; ".join(f"{name}: {text}" for name, text in self.fault_text.items())
+            self.notifier.status(f"mode {self.mode}" + (f"; faults: {faults}" if faults else ""))
 
     def _clear(self, name: str) -> None:
         bit = FAULT_BITS[name]
@@ -290,8 +318,8 @@ class Loop:
         self._posture = None
         if self.config.safe_state == "torque_off":
             self._torque(False)
-        else:
-            self.move_to(self._crouch(), self.config.safe_move_s)
+        else:  # in safe_move_s exactly: after a fall the crouch cannot wait for a speed limit
+            self.move_to(self._crouch(), self.config.safe_move_s, limited=False)
 
     def safe_now(self) -> None:
         """Last resort when the loop is going down on an exception: one write, no waiting."""
@@ -311,6 +339,48 @@ class Loop:
         self.bus.write(BROADCAST_ID, TORQUE.address, b"\x01" if on else b"\x00")
         self.torque = on
 
+    # ---- vision -------------------------------------------------------------------------------
+
+    def attach_camera(self, set_gaze: Callable[[float, float], None]) -> None:
+        """A vision process now feeds ``self.vision``: tell it where the head points, watch it.
+
+        ``set_gaze(pan, tilt)`` (VisionProcess.set_gaze: two stores into shared memory, never
+        blocking) gets the head goals written to the servos whenever they change, so a synthetic
+        camera's view follows the head. From now on the camera_lost fault is up while vision
+        reports LOST, or has sent nothing for the head's max_silence_s (VISION_START_S before its
+        first message), and clears with the next frame. Ball following stops by itself on the
+        same evidence (darwind.behaviour.head.BallPresence); every other mode carries on.
+        """
+        self._set_gaze = set_gaze
+        self._gaze_sent = (math.nan, math.nan)
+        self._vision_silence = 0.0
+        self._vision_heard = False
+
+    def _vision_step(self) -> None:
+        """This cycle's observation in; with a camera: the gaze out, camera_lost up or down."""
+        obs = self._observation = self.vision.take()
+        if self._set_gaze is None:
+            return
+        pan_slot, tilt_slot = self._head_slots
+        if pan_slot >= 0:
+            gaze = (self.targets[pan_slot], self.targets[tilt_slot])
+            if gaze != self._gaze_sent:
+                self._set_gaze(*gaze)
+                self._gaze_sent = gaze
+        if obs is None:
+            self._vision_silence += self.dt
+            limit = self.config.head.max_silence_s if self._vision_heard else VISION_START_S
+            # between the LOST reports of a camera being retried, keep the reason they gave
+            if self._vision_silence > limit and not self.faults & FAULT_BITS["camera_lost"]:
+                self._fault("camera_lost", f"no message from vision for more than {limit:g} s")
+        elif obs.status is Status.LOST:
+            self._vision_silence, self._vision_heard = 0.0, True
+            self._fault("camera_lost", obs.reason or "vision reports the camera lost")
+        else:
+            self._vision_silence, self._vision_heard = 0.0, True
+            if self.faults & FAULT_BITS["camera_lost"]:
+                self._clear("camera_lost")
+
     # ---- behaviour ----------------------------------------------------------------------------
 
     def _behave(self, frame: Any) -> None:
@@ -321,6 +391,7 @@ class Loop:
             if not done:
                 return
             self._move = None
+            self._clear("port_lost")    # in its posture again after a reconnect
             if self.mode == "starting":
                 self.mode = self._after_start
                 self._after_start = "idle"
@@ -336,13 +407,15 @@ class Loop:
             return
         mode = self.mode
         if mode == "ball_follow":
-            obs = self.vision.take()
+            obs = self._observation
             pan, tilt = self.head.step(obs, dt)
             self.head_target[0], self.head_target[1] = pan, tilt
             cmd = self.follower.step(obs, pan, tilt, dt)
             self.cpg.set("A_compass", round(cmd.a_compass, 3))
             self.cpg.set("A_turn", round(cmd.a_turn, 3))
-            if cmd.walk and not self.cpg.walking and not self.faults & _WALK_BLOCKERS:
+            # never restart a walk that SIGTERM's shutdown is ramping down
+            if (cmd.walk and not self.cpg.walking and not self.faults & _WALK_BLOCKERS
+                    and not self.stop_requested.is_set()):
                 self.cpg.start()
             elif not cmd.walk and self.cpg.walking:
                 self.cpg.stop()
@@ -436,8 +509,8 @@ class Loop:
             "preset": self.preset,
             "torque": self.torque,
             "phases": list(self.cpg.phases),
-            "command": {"A_compass": self.cpg.get("A_compass"), "A_turn": self.cpg.get("A_turn"),
-                        "omega": self.cpg.get("omega")},
+            "command": {"compass": self.cpg.get("A_compass"), "turn": self.cpg.get("A_turn"),
+                        "omega": self.cpg.get("omega")},   # walk.set's names
             "head": list(self.head_target),
             "feet_n": [round(self.body.frame.load(0), 2), round(self.body.frame.load(1), 2)],
             "faults": dict(self.fault_text),
@@ -477,11 +550,13 @@ class Loop:
             self.cpg.set(name, value)
         return {name: self.cpg.get(name) for name in values}
 
-    def gait_preset(self, name: str) -> dict[str, Any]:
-        """Load one of the paper's parameter tables; amplitudes ramp, targets stay continuous."""
-        values = load_preset(name, self.cpg.specs)
+    def gait_preset(self, name: str, values: Mapping[str, Any]) -> dict[str, Any]:
+        """Apply one of the paper's parameter tables, already read (``load_preset``: YAML, which
+        is no work for the loop's thread); amplitudes ramp, targets stay continuous. The foot
+        contact levels stay the calibration's: they are the robot's, not the gait's."""
         for key, value in values.items():
             self.cpg.set(key, value)
+        self._contact_from(self.body.calibration)
         self.preset = name
         return {"preset": name}
 
@@ -514,7 +589,6 @@ class Loop:
         if self.mode == "ball_follow" and mode != "ball_follow":
             self.cpg.set("A_turn", 0.0)
         self.mode = mode
-        self.notifier.status(f"mode {mode}")
         return {"mode": mode}
 
     def set_head(self, pan: float | None, tilt: float | None) -> dict[str, Any]:
@@ -529,9 +603,10 @@ class Loop:
         return {"pan": self.head_target[0], "tilt": self.head_target[1]}
 
     def set_torque(self, on: bool) -> dict[str, Any]:
-        """Torque on (the robot holds where it is, then stands) or off (limp: it will fall)."""
+        """Torque on (the robot holds where it is; mode.set stands it up from the safe state) or
+        off (limp in the safe state: it will fall). Answers the torque and the mode either way."""
         if on == self.torque:
-            return {"torque": on}
+            return {"torque": on, "mode": self.mode}
         if not on:
             self.cpg.stop()
             self.cpg.reset()
@@ -568,6 +643,19 @@ class Loop:
 
 _WALK_BLOCKERS = FAULT_BITS["fall"] | FAULT_BITS["stale_device"] | FAULT_BITS["servo_error"] \
     | FAULT_BITS["estop"]
+
+
+def _next_ticker(last: Ticker | None, period: float) -> Ticker:
+    """The ticker for a run of the loop; after an earlier run it continues that run's deadline
+    grid and counts (start, cycle number, overruns, skipped), so telemetry time runs on across a
+    reconnect and the cycles the port was gone are neither overruns nor run back to back."""
+    ticker = Ticker(period)
+    if last is not None:
+        ticker.cycle = int((ticker.start - last.start) / period)
+        ticker.start = last.start
+        ticker.deadline = last.start + ticker.cycle * period
+        ticker.overruns, ticker.skipped = last.overruns, last.skipped
+    return ticker
 
 
 def _pad20(values: list[float], ids: tuple[int, ...]) -> list[float]:

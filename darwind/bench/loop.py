@@ -6,18 +6,23 @@ starts walking through the command socket once the robot stands, lets it walk fo
 the walking window: period lateness p50/p99/max, overruns, the daemon's CPU time per cycle
 (thread CPU time of the loop, so waiting on the wire does not count), bytes on the wire per
 cycle against the protocol minimum for the register set, and the daemon's peak RSS.
+
+``sim_daemon`` and ``steady_window`` are the machinery, shared with ``darwind bench vision``
+(which runs the same daemon with and without a camera).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import signal
 import subprocess
 import sys
 import tempfile
 import time
-from typing import Iterator
+from dataclasses import dataclass
+from typing import Any, Callable, Iterator
 
 import numpy as np
 
@@ -26,19 +31,21 @@ from darwind.robot.body import BodyIO
 from darwind.robot.calibration import load_calibration
 from darwind.telemetry.recorder import load
 
+SETTLE_S = 2.5  # after walk.start: amplitudes ramp up; measure the steady walk
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seconds", type=float, default=60.0, help="walking time (default 60)")
     parser.add_argument("--compass", type=float, default=8.0, help="A_compass while walking")
 
 
-def _wait_for(predicate, timeout: float, what: str) -> None:
+def _wait_for(predicate: Callable[[], Any], timeout: float, what: str) -> None:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         if predicate():
             return
         time.sleep(0.05)
-    raise RuntimeError(f"bench loop: {what} did not happen within {timeout:.0f} s")
+    raise RuntimeError(f"darwind bench: {what} did not happen within {timeout:.0f} s")
 
 
 def _rss_peak_kb(pid: int) -> int:
@@ -58,9 +65,24 @@ def minimum_bytes_per_cycle() -> int:
     return sync + request + body.request.reply_length
 
 
-def run(args: argparse.Namespace) -> Iterator[dict]:
-    """Run the two processes, walk, and yield the figures."""
-    work = tempfile.mkdtemp(prefix="darwind-bench-loop-")
+@dataclass
+class SimDaemon:
+    """A running `darwind run` on a `darwind sim-bus` pty (see ``sim_daemon``)."""
+
+    client: Client  # connected to its command socket
+    pid: int
+    record: str  # its --record file, complete once the context has exited
+    exit_code: int | None = None  # after SIGTERM, once the context has exited
+
+
+@contextlib.contextmanager
+def sim_daemon(work: str, *run_args: str) -> Iterator[SimDaemon]:
+    """`darwind sim-bus` and `darwind run --port <its pty> --socket --record [run_args]`.
+
+    Files (socket, record, daemon.log) go in the directory work. Yields once the robot stands;
+    on exit closes the client, stops the daemon with SIGTERM (keeping its exit code) and ends
+    both processes.
+    """
     record = os.path.join(work, "telemetry.npy")
     sock = os.path.join(work, "control.sock")
     cli = [sys.executable, "-m", "darwind.cli"]
@@ -71,43 +93,61 @@ def run(args: argparse.Namespace) -> Iterator[dict]:
         pty = sim.stdout.readline().strip()
         if not pty:
             raise RuntimeError("darwind sim-bus printed no pty path")
-        log = open(os.path.join(work, "daemon.log"), "w")
-        daemon = subprocess.Popen(cli + ["run", "--port", pty, "--socket", sock, "--record",
-                                         record], stderr=log)
+        with open(os.path.join(work, "daemon.log"), "w") as log:
+            daemon = subprocess.Popen(cli + ["run", "--port", pty, "--socket", sock, "--record",
+                                             record, *run_args], stderr=log)
         try:
             _wait_for(lambda: os.path.exists(sock) or daemon.poll() is not None, 30,
                       "the command socket")
             if daemon.poll() is not None:
-                raise RuntimeError("bench loop: the daemon exited early")
+                raise RuntimeError("darwind bench: the daemon exited early")
         except RuntimeError as exc:
             with open(log.name) as f:
                 raise RuntimeError(f"{exc}; its log:\n{f.read()[-2000:]}") from None
         client = Client(sock)
         client.connect()
         _wait_for(lambda: client.call("status", {}).get("ready"), 30, "standing up")
-        client.call("walk.set", {"compass": args.compass})
-        client.call("walk.start", {})
-        time.sleep(2.5)  # amplitudes ramp up; measure the steady walk
-        before = client.call("status", {})
-        time.sleep(args.seconds)
-        after = client.call("status", {})
-        rss_kb = _rss_peak_kb(daemon.pid)
+        running = SimDaemon(client, daemon.pid, record)
+        yield running
         client.close()
         daemon.send_signal(signal.SIGTERM)
-        exit_code = daemon.wait(timeout=30)
+        running.exit_code = daemon.wait(timeout=30)
     finally:
         for proc in (daemon, sim):
             if proc is not None and proc.poll() is None:
                 proc.terminate()
                 proc.wait(timeout=10)
-    records = load(record)
-    window = records[(records["cycle"] > before["cycles"]) & (records["cycle"] <= after["cycles"])]
+
+
+def steady_window(client: Client, seconds: float) -> tuple[dict, dict]:
+    """`status` before and after `seconds` of the walk just started, once it has settled."""
+    time.sleep(SETTLE_S)
+    before = client.call("status", {})
+    time.sleep(seconds)
+    return before, client.call("status", {})
+
+
+def window(records: np.ndarray, before: dict, after: dict) -> np.ndarray:
+    """The telemetry records of the cycles between two `status` replies."""
+    return records[(records["cycle"] > before["cycles"]) & (records["cycle"] <= after["cycles"])]
+
+
+def run(args: argparse.Namespace) -> Iterator[dict]:
+    """Run the two processes, walk, and yield the figures."""
+    with tempfile.TemporaryDirectory(prefix="darwind-bench-loop-") as work:
+        with sim_daemon(work) as daemon:
+            daemon.client.call("walk.set", {"compass": args.compass})
+            daemon.client.call("walk.start", {})
+            before, after = steady_window(daemon.client, args.seconds)
+            rss_kb = _rss_peak_kb(daemon.pid)
+        exit_code = daemon.exit_code
+        records = window(load(daemon.record), before, after)
     cycles = after["cycles"] - before["cycles"]
-    lateness = window["lateness_us"].astype(float) / 1000.0
-    cpu = window["cpu_us"].astype(float) / 1000.0
+    lateness = records["lateness_us"].astype(float) / 1000.0
+    cpu = records["cpu_us"].astype(float) / 1000.0
     wire = (after["bus"]["tx_bytes"] + after["bus"]["rx_bytes"]
             - before["bus"]["tx_bytes"] - before["bus"]["rx_bytes"]) / max(cycles, 1)
-    common = {"seconds": args.seconds, "cycles": int(cycles), "walking": bool(window["walking"].all())}
+    common = {"seconds": args.seconds, "cycles": int(cycles), "walking": bool(records["walking"].all())}
     yield {"figure": "loop_lateness_ms_p50", "value": round(float(np.percentile(lateness, 50)), 3),
            "unit": "ms", **common}
     yield {"figure": "loop_lateness_ms_p99", "value": round(float(np.percentile(lateness, 99)), 3),

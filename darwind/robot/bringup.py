@@ -31,6 +31,9 @@ STATUS_RETURN_LEVEL = MX28["status_return_level"]
 for _t in (cm730.CM730, fsr.FSR):
     assert _t["return_delay_time"].address == RETURN_DELAY.address
     assert _t["status_return_level"].address == STATUS_RETURN_LEVEL.address
+# Start-up is not real time: a reply lost to a busy host or a servo still booting is asked for
+# again (the loop's own transactions never retry) before a device is called missing or wrong.
+STARTUP_RETRIES = 2
 
 
 class StartupError(RuntimeError):
@@ -169,13 +172,17 @@ def read_positions(body: BodyIO, bus: Bus, attempts: int = 5) -> list[float]:
 def bring_up(bus: Bus, body: BodyIO, *, boot_wait_s: float = 0.3, find_timeout_s: float = 2.0,
              p_gain: int = 32) -> tuple[dict[int, Device], list[float]]:
     """The whole start-up short of moving: returns the devices and where the servos are."""
-    power_on(bus, boot_wait_s)
-    devices = find_devices(bus, expected_devices(body), find_timeout_s)
-    written = configure(bus, devices)
-    old = sorted(i for i, d in devices.items() if d.model == "MX-28" and d.firmware < 30)
-    if old:
-        log.info("servos %s have firmware < 30: their P and D gains sit at swapped addresses",
-                 old)
-    set_p_gain(bus, devices, body.ids, p_gain)
-    log.info("found %d devices; %d configuration registers written", len(devices), written)
-    return devices, read_positions(body, bus)
+    retries, bus.retries = bus.retries, max(bus.retries, STARTUP_RETRIES)
+    try:
+        power_on(bus, boot_wait_s)
+        devices = find_devices(bus, expected_devices(body), find_timeout_s)
+        written = configure(bus, devices)
+        old = sorted(i for i, d in devices.items() if d.model == "MX-28" and d.firmware < 30)
+        if old:
+            log.info("servos %s have firmware < 30: their P and D gains sit at swapped "
+                     "addresses", old)
+        set_p_gain(bus, devices, body.ids, p_gain)
+        log.info("found %d devices; %d configuration registers written", len(devices), written)
+        return devices, read_positions(body, bus)
+    finally:
+        bus.retries = retries

@@ -1,4 +1,4 @@
-"""`darwind calibrate`: import ROBOTIS offsets, measure the IMU and the foot sensors.
+"""`darwind calibrate`: import ROBOTIS offsets, measure the IMU, the foot sensors, the ball colour.
 
 - ``import-ini FILE [-o OUT.yaml]`` reads the ``[Offset]`` section of a ROBOTIS ``config.ini``
   (``ID_01`` .. ``ID_20`` in raw counts, -1024 = not set, minIni syntax: ``;``/``#`` comments,
@@ -10,6 +10,9 @@
 - ``fsr --port PATH_OR_URL [-o OUT.yaml]`` guides a person through a standing and a lifted
   measurement (the servos hold the pose they are given) and derives each cell's zero and the
   contact threshold and hysteresis that phase regulation uses (`foot_levels`).
+- ``ball --from SOURCE [--pixel X,Y | --region X,Y,W,H] -o OUT.yaml`` learns the ball's HSV
+  thresholds from camera or file frames and writes them under ``ball:``; it is
+  darwind.vision.cli's ``run_calibrate_ball``, which loads OpenCV only when it runs.
 
 Without ``-o`` the result is printed as YAML. The computations are pure functions of samples;
 the bus code around them only reads registers named in ``protocol.tables``.
@@ -34,6 +37,7 @@ from darwind.robot.calibration import (Calibration, CalibrationError, ImuCalibra
                                        Problem, Vec3, check_overrides, dump_yaml,
                                        load_calibration, write_overrides)
 from darwind.robot.sensors import Cm730Decoder, FootDecoder, ImuCounts
+from darwind.vision.cli import add_calibrate_ball_arguments, run_calibrate_ball
 from protocol.packet import BROADCAST_ID
 from protocol.tables import cm730, fsr
 from protocol.tables.cm730 import CM730
@@ -389,7 +393,8 @@ def _fsr(args: argparse.Namespace) -> int:
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add `darwind calibrate` and its subcommands."""
-    parser = sub.add_parser("calibrate", help="per-robot calibration: offsets, IMU, foot sensors")
+    parser = sub.add_parser("calibrate", help="per-robot calibration: offsets, IMU, foot sensors, "
+                                              "ball colour")
     commands = parser.add_subparsers(dest="calibrate_command", metavar="WHAT", required=True)
     out_help = ("per-robot calibration file to update (created if absent, other keys kept); "
                 "default: print the result as YAML")
@@ -417,3 +422,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         p.add_argument("--samples", type=int, default=MIN_SAMPLES,
                        help=f"samples per measurement (at least {MIN_SAMPLES})")
         p.set_defaults(func=func)
+
+    ball = commands.add_parser(
+        "ball", help="learn the ball colour and write it to a calibration file",
+        description="Take frames from the camera or a file, pick the ball colour at a pixel, in "
+                    "a region or as the most saturated blob, and write the HSV thresholds under "
+                    "'ball:' in a per-robot calibration file.")
+    add_calibrate_ball_arguments(ball)
+    ball.set_defaults(func=run_calibrate_ball)

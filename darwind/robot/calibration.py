@@ -436,7 +436,9 @@ _DRIVER_DEFAULT = "; -1 = driver default"
 
 @dataclass(frozen=True, slots=True)
 class CameraSettings:
-    """V4L2 controls the vision process sets at start-up (ROBOTIS LinuxCamera)."""
+    """V4L2 controls the vision process sets at start-up (ROBOTIS LinuxCamera). A manual value
+    switches its automatic off first (exposure and gain: auto exposure; white balance: auto
+    white balance); -1 leaves both to the driver (darwind.vision.calibration.opencv_controls)."""
 
     exposure: int = _key(Number(int, -1, 10000), "absolute exposure" + _DRIVER_DEFAULT)
     gain: int = _key(Number(int, -1, 255), "gain" + _DRIVER_DEFAULT)

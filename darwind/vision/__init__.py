@@ -1,14 +1,15 @@
 """Camera capture and ball detection, run in their own process.
 
 - ``observation``: Detection and Observation, the records vision hands to the loop (pure).
-- ``calibration``: ball thresholds (ROBOTIS ColorFinder units) and camera controls in the
-  calibration YAML (pure).
+- ``calibration``: the detector's ball thresholds (ROBOTIS ColorFinder units) and the camera's
+  OpenCV controls, from the ``ball`` and ``camera`` sections of darwind.robot.calibration (pure).
 - ``spec``: the ``--camera`` value and the synthetic scenes (pure).
 - ``detect``: the detector (OpenCV).
 - ``sources``: camera, file and synthetic frame sources (OpenCV).
 - ``colour_pick``: learning the ball colour from frames (OpenCV).
 - ``process``: the vision process and the reader that feeds a ``darwind.mailbox.Latest``.
-- ``cli``: ``darwind vision detect`` and ``darwind vision calibrate-ball``.
+- ``cli``: ``darwind vision detect``, and ``darwind calibrate ball`` (registered by
+  darwind.robot.calibrate).
 
 "Pure" modules import no OpenCV, so the daemon can parse its configuration and run the loop
 without it; only the vision child process and the CLI commands load cv2.

@@ -1,66 +1,87 @@
-"""Ball-colour thresholds and camera controls: the vision part of a calibration file.
+"""What vision makes of the calibration: detector thresholds and the camera's OpenCV controls.
 
-The calibration YAML keeps vision's settings under two top-level keys; every other key belongs
-to someone else and is preserved when this module writes the file::
+The calibration file has one schema, darwind.robot.calibration: its ``ball`` section
+(``BallSettings``) and its ``camera`` section (``CameraSettings``) are read, checked (types,
+ranges, the min/max area rule) and written (``write_overrides``) there, like every other
+section. This module only turns the loaded, valid sections into what vision works with:
 
-    ball:                      # HSV thresholds in the ROBOTIS ColorFinder's units
-      hue_deg: 356             # 0..360
-      hue_tolerance_deg: 15    # accepted: |hue - hue_deg| < tolerance, wrapping at 360
-      min_saturation_pct: 50   # accepted: S > this, 0..100
-      min_value_pct: 10        # accepted: V > this, 0..100
-      min_area_pct: 0.07       # blob must be larger than this % of the frame...
-      max_area_pct: 30.0       # ...and at most this %
-    camera:                    # V4L2 controls, raw driver values (`v4l2-ctl -L` lists them)
-      auto_exposure: 1         # 1 = manual on UVC cameras
-      exposure: 300
-      gain: 255
-      auto_white_balance: 0
-      white_balance: 4500
+- ``BallThresholds.from_settings(calibration.ball)``: the detector's threshold type, in the
+  ROBOTIS ColorFinder's units (hue 0..360°, S and V in percent, sizes in percent of the frame),
+  with the conversions to OpenCV's 8-bit HSV codes; ``overrides()`` is the update that
+  ``write_overrides`` puts back into a per-robot file.
+- ``opencv_controls(calibration.camera)``: the camera section as ordered ``VideoCapture.set``
+  calls (OpenCV property name, value), −1 meaning "leave the driver's default".
 
-Defaults are the ROBOTIS ColorFinder's code defaults (shared/reference/darwin-op-hardware.md §7).
-This module needs neither OpenCV nor numpy, so the daemon can validate a file before it starts
-vision.
+Camera controls follow ROBOTIS LinuxCamera, which switches the camera's automatics off at
+start-up so that the ball's colour does not drift with the scene: a manual exposure first sets
+auto exposure to manual (V4L2_EXPOSURE_MANUAL), a manual white balance first switches auto white
+balance off, and a manual gain also sets auto exposure to manual: OpenCV has no property for
+V4L2_CID_AUTOGAIN, and on UVC cameras such as the DARwIn-OP's Logitech C905 the gain is driven by
+auto exposure, so manual exposure is what stops it. A control left at −1 is not touched, and
+neither is its automatic: the driver keeps doing what it does by default. The automatic switch
+always comes before its value, because a driver ignores (or refuses) a manual value while its
+automatic is on. Values are raw V4L2 values (`v4l2-ctl -L` lists them): OpenCV's V4L2 backend
+passes them through unchanged unless range normalisation (CAP_PROP_MODE) is switched on, which
+darwind never does.
+
+Pure: no OpenCV and no numpy, so the daemon can build both before it starts vision.
 """
 
 from __future__ import annotations
 
 import math
-import os
-import tempfile
-from dataclasses import asdict, dataclass, fields
-from pathlib import Path
-from typing import Any, Mapping
+from dataclasses import asdict, dataclass
+from typing import Any
 
-import yaml
+from darwind.robot.calibration import BallSettings, CameraSettings
 
 BALL_KEY = "ball"
-CAMERA_KEY = "camera"
 
-# Camera control name in the calibration file -> OpenCV property name (looked up on cv2 by the
-# camera source). Controls are applied in this order: the auto switches first, so that the
-# manual values after them are not ignored by the driver.
-CAMERA_CONTROLS: dict[str, str] = {
-    "auto_exposure": "CAP_PROP_AUTO_EXPOSURE",
-    "auto_white_balance": "CAP_PROP_AUTO_WB",
-    "autofocus": "CAP_PROP_AUTOFOCUS",
-    "exposure": "CAP_PROP_EXPOSURE",
-    "gain": "CAP_PROP_GAIN",
-    "white_balance": "CAP_PROP_WB_TEMPERATURE",
-    "brightness": "CAP_PROP_BRIGHTNESS",
-    "contrast": "CAP_PROP_CONTRAST",
-    "saturation": "CAP_PROP_SATURATION",
-    "sharpness": "CAP_PROP_SHARPNESS",
-    "focus": "CAP_PROP_FOCUS",
+V4L2_EXPOSURE_MANUAL = 1  # V4L2_CID_EXPOSURE_AUTO menu: 0 auto, 1 manual, 2 shutter, 3 aperture
+AUTO_WB_OFF = 0  # V4L2_CID_AUTO_WHITE_BALANCE is a boolean
+
+CameraControls = tuple[tuple[str, float], ...]  # (cv2 property name, raw value), in set order
+
+# camera section key -> (OpenCV property, the automatic switched off first: (property, value))
+_MANUAL_EXPOSURE = ("CAP_PROP_AUTO_EXPOSURE", float(V4L2_EXPOSURE_MANUAL))
+_CAMERA_PROPERTIES: dict[str, tuple[str, tuple[str, float] | None]] = {
+    "exposure": ("CAP_PROP_EXPOSURE", _MANUAL_EXPOSURE),
+    "gain": ("CAP_PROP_GAIN", _MANUAL_EXPOSURE),
+    "white_balance": ("CAP_PROP_WB_TEMPERATURE", ("CAP_PROP_AUTO_WB", float(AUTO_WB_OFF))),
+    "brightness": ("CAP_PROP_BRIGHTNESS", None),
+    "contrast": ("CAP_PROP_CONTRAST", None),
+    "saturation": ("CAP_PROP_SATURATION", None),
 }
+DRIVER_DEFAULT = -1
 
 
-class CalibrationError(ValueError):
-    """A calibration file or value that cannot be used; the message names the key and value."""
+def opencv_controls(camera: CameraSettings) -> CameraControls:
+    """The camera section as ``VideoCapture.set`` calls: automatics off first, then the values.
+
+    Every automatic that a manual value needs is switched off once, before any value is set;
+    the values follow in the schema's order. Controls at −1 (driver default) are left out.
+    """
+    autos: list[tuple[str, float]] = []
+    values: list[tuple[str, float]] = []
+    for key, (prop, auto) in _CAMERA_PROPERTIES.items():
+        value = getattr(camera, key)
+        if value == DRIVER_DEFAULT:
+            continue
+        if auto is not None and auto not in autos:
+            autos.append(auto)
+        values.append((prop, float(value)))
+    return tuple(autos + values)
 
 
 @dataclass(frozen=True, slots=True)
 class BallThresholds:
-    """The ball's colour window and blob-size gate, in ColorFinder units (degrees, percent)."""
+    """The ball's colour window and blob-size gate, in ColorFinder units (degrees, percent).
+
+    The defaults are the ROBOTIS ColorFinder's code defaults, the same values as the ``ball``
+    section of calibration/default.yaml (a test keeps the two equal); they serve the detector
+    when it runs without a calibration (tests, benchmarks). Values are checked by the schema
+    when they come from or go to a calibration file, not here.
+    """
 
     hue_deg: float = 356.0
     hue_tolerance_deg: float = 15.0
@@ -69,13 +90,14 @@ class BallThresholds:
     min_area_pct: float = 0.07
     max_area_pct: float = 30.0
 
-    def __post_init__(self) -> None:
-        _check_range("hue_deg", self.hue_deg, 0.0, 360.0, hi_open=True)
-        _check_range("hue_tolerance_deg", self.hue_tolerance_deg, 0.0, 180.0, lo_open=True)
-        _check_range("min_saturation_pct", self.min_saturation_pct, 0.0, 100.0, hi_open=True)
-        _check_range("min_value_pct", self.min_value_pct, 0.0, 100.0, hi_open=True)
-        _check_range("min_area_pct", self.min_area_pct, 0.0, 100.0, hi_open=True)
-        _check_range("max_area_pct", self.max_area_pct, self.min_area_pct, 100.0, lo_open=True)
+    @classmethod
+    def from_settings(cls, ball: BallSettings) -> "BallThresholds":
+        """The thresholds of a loaded calibration's ``ball`` section."""
+        return cls(**{key: float(value) for key, value in asdict(ball).items()})
+
+    def overrides(self) -> dict[str, Any]:
+        """These thresholds as a calibration update: ``write_overrides(path, t.overrides())``."""
+        return {BALL_KEY: {key: round(float(value), 3) for key, value in asdict(self).items()}}
 
     # --- conversion to OpenCV's 8-bit HSV (H 0..179 = degrees / 2, S and V 0..255) ----------
 
@@ -114,41 +136,6 @@ class BallThresholds:
         """Blob area gate in pixels for a frame of n_pixels: accepted when lo < area <= hi."""
         return n_pixels * self.min_area_pct / 100.0, n_pixels * self.max_area_pct / 100.0
 
-    # --- mapping (YAML) form -------------------------------------------------------------------
-
-    def to_mapping(self) -> dict[str, float]:
-        """The thresholds as the plain dict written under ``ball:``."""
-        return {k: round(float(v), 3) for k, v in asdict(self).items()}
-
-    @classmethod
-    def from_mapping(cls, data: Mapping[str, Any], *, where: str = BALL_KEY) -> "BallThresholds":
-        """Thresholds from a ``ball:`` mapping; missing keys keep their defaults, unknown ones fail."""
-        if not isinstance(data, Mapping):
-            raise CalibrationError(f"{where}: expected a mapping of thresholds, got {data!r}")
-        names = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - names)
-        if unknown:
-            raise CalibrationError(f"{where}.{unknown[0]}: unknown key (known: {', '.join(sorted(names))})")
-        values: dict[str, float] = {}
-        for key, value in data.items():
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise CalibrationError(f"{where}.{key}: expected a number, got {value!r}")
-            values[key] = float(value)
-        try:
-            return cls(**values)
-        except CalibrationError as exc:
-            raise CalibrationError(f"{where}.{exc}") from None
-
-
-def _check_range(name: str, value: float, lo: float, hi: float, *,
-                 lo_open: bool = False, hi_open: bool = False) -> None:
-    """Raise CalibrationError naming the key, the value and the range when value is outside."""
-    ok = math.isfinite(value) and (value > lo if lo_open else value >= lo) and \
-        (value < hi if hi_open else value <= hi)
-    if not ok:
-        left, right = "(" if lo_open else "[", ")" if hi_open else "]"
-        raise CalibrationError(f"{name}: {value!r} is outside {left}{lo:g}, {hi:g}{right}")
-
 
 def _hue_distance(a_deg: float, b_deg: float) -> float:
     """Angular distance between two hues in degrees, 0..180."""
@@ -159,71 +146,3 @@ def _hue_distance(a_deg: float, b_deg: float) -> float:
 def _first_code_above(pct: float) -> int:
     """First 8-bit code c with c/255·100 > pct (the ColorFinder compares strictly)."""
     return min(255, math.floor(pct * 255.0 / 100.0) + 1)
-
-
-@dataclass(frozen=True, slots=True)
-class VisionCalibration:
-    """Everything vision reads from a calibration file."""
-
-    ball: BallThresholds = BallThresholds()
-    camera_controls: Mapping[str, float] | None = None
-
-
-def check_camera_controls(data: Any, *, where: str = CAMERA_KEY) -> dict[str, float]:
-    """Validate a ``camera:`` mapping: known control names, numeric values."""
-    if not isinstance(data, Mapping):
-        raise CalibrationError(f"{where}: expected a mapping of camera controls, got {data!r}")
-    controls: dict[str, float] = {}
-    for key, value in data.items():
-        if key not in CAMERA_CONTROLS:
-            raise CalibrationError(f"{where}.{key}: unknown camera control "
-                                   f"(known: {', '.join(CAMERA_CONTROLS)})")
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise CalibrationError(f"{where}.{key}: expected a number, got {value!r}")
-        controls[key] = float(value)
-    return controls
-
-
-def _read_yaml(path: Path) -> dict[str, Any]:
-    """A calibration file's top-level mapping ({} for an empty file)."""
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise CalibrationError(f"{path}: cannot read calibration file: {exc.strerror or exc}") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise CalibrationError(f"{path}: not valid YAML: {exc}") from None
-    if data is None:
-        return {}
-    if not isinstance(data, dict):
-        raise CalibrationError(f"{path}: expected a mapping at the top level, got {type(data).__name__}")
-    return data
-
-
-def load_vision_calibration(path: str | os.PathLike[str]) -> VisionCalibration:
-    """Read ``ball:`` and ``camera:`` from a calibration file; absent sections keep defaults."""
-    path = Path(path)
-    data = _read_yaml(path)
-    ball = BallThresholds.from_mapping(data.get(BALL_KEY) or {}, where=f"{path}: {BALL_KEY}")
-    camera = data.get(CAMERA_KEY)
-    controls = None if camera is None else check_camera_controls(camera, where=f"{path}: {CAMERA_KEY}")
-    return VisionCalibration(ball=ball, camera_controls=controls)
-
-
-def write_ball_thresholds(path: str | os.PathLike[str], thresholds: BallThresholds) -> None:
-    """Write thresholds under ``ball:`` in path, keeping every other key; atomic replace."""
-    path = Path(path)
-    data = _read_yaml(path) if path.exists() else {}
-    data[BALL_KEY] = thresholds.to_mapping()
-    text = yaml.safe_dump(data, sort_keys=False, default_flow_style=False)
-    directory = path.parent if str(path.parent) else Path(".")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=directory)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as out:
-            out.write(text)
-        os.chmod(tmp, path.stat().st_mode & 0o7777 if path.exists() else 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise

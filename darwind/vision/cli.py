@@ -1,12 +1,17 @@
-"""`darwind vision`: check ball detection on saved frames, and learn the ball's colour.
+"""`darwind vision detect`: check ball detection on saved frames; the core of `calibrate ball`.
 
     darwind vision detect FILE... [--json] [--calibration CALIB.yaml]
-    darwind vision calibrate-ball --from FILE|DEVICE|synthetic:... [--pixel X,Y | --region X,Y,W,H]
-                                  [--frames N] -o CALIB.yaml
 
-OpenCV is imported only when a subcommand runs, so the rest of darwind works without it;
-``add_calibrate_ball_arguments`` and ``run_calibrate_ball`` are public so that
-``darwind calibrate ball`` can offer the same command.
+``add_calibrate_ball_arguments`` and ``run_calibrate_ball`` are the command
+``darwind calibrate ball`` (registered by darwind.robot.calibrate with the other calibration
+commands)::
+
+    darwind calibrate ball --from FILE|DEVICE|synthetic:... [--pixel X,Y | --region X,Y,W,H]
+                           [--frames N] -o CALIB.yaml
+
+Both read the calibration through darwind.robot.calibration (the per-robot file merged over
+calibration/default.yaml) and ``calibrate ball`` writes through its ``write_overrides``. OpenCV is
+imported only when a command runs, so the rest of darwind works without it.
 """
 
 from __future__ import annotations
@@ -73,16 +78,15 @@ def run_detect(args: argparse.Namespace) -> int:
     cv2 = _import_cv2()
     if cv2 is None:
         return 1
-    from darwind.vision.calibration import BallThresholds, CalibrationError, load_vision_calibration
+    from darwind.robot.calibration import CalibrationError, load_calibration
+    from darwind.vision.calibration import BallThresholds
     from darwind.vision.detect import detect_ball
 
-    thresholds = BallThresholds()
-    if args.calibration:
-        try:
-            thresholds = load_vision_calibration(args.calibration).ball
-        except CalibrationError as exc:
-            print(f"darwind vision detect: {exc}", file=sys.stderr)
-            return 1
+    try:
+        thresholds = BallThresholds.from_settings(load_calibration(args.calibration).ball)
+    except CalibrationError as exc:
+        print(f"darwind vision detect: {exc}", file=sys.stderr)
+        return 1
     status = 0
     for name in args.files:
         image = cv2.imread(name, cv2.IMREAD_COLOR) if os.path.isfile(name) else None
@@ -101,7 +105,7 @@ def run_detect(args: argparse.Namespace) -> int:
 
 
 def add_calibrate_ball_arguments(parser: argparse.ArgumentParser) -> None:
-    """The options of `calibrate-ball` (shared with `darwind calibrate ball`)."""
+    """The options of `darwind calibrate ball`."""
     parser.add_argument("--from", dest="source", required=True, metavar="SOURCE",
                         help="image, video, directory or glob of frames; /dev/videoN or N for a "
                              "camera; or synthetic[:k=v,...]")
@@ -113,15 +117,16 @@ def add_calibrate_ball_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--frames", type=int, default=10, metavar="N",
                         help="frames to sample (default 10; fewer if the file ends)")
     parser.add_argument("-o", "--output", required=True, metavar="CALIB.yaml",
-                        help="calibration file to write 'ball:' into (other keys are kept)")
+                        help="per-robot calibration file to write 'ball:' into (created if "
+                             "absent, other keys kept); its camera section sets the camera")
 
 
 def run_calibrate_ball(args: argparse.Namespace) -> int:
     """Learn the ball colour from frames, report it and write it under ``ball:`` in the file."""
     if _import_cv2() is None:
         return 1
-    from darwind.vision.calibration import (CalibrationError, VisionCalibration,
-                                            load_vision_calibration, write_ball_thresholds)
+    from darwind.robot.calibration import CalibrationError, load_calibration, write_overrides
+    from darwind.vision.calibration import BallThresholds, opencv_controls
     from darwind.vision.colour_pick import ColourPickError, pick_ball_colour
     from darwind.vision.detect import detect_ball
     from darwind.vision.sources import SourceError, open_source
@@ -131,8 +136,8 @@ def run_calibrate_ball(args: argparse.Namespace) -> int:
         print(f"{prog}: --frames {args.frames}: must be at least 1", file=sys.stderr)
         return 1
     try:
-        existing = load_vision_calibration(args.output) if os.path.exists(args.output) else VisionCalibration()
-        source = open_source(args.source, controls=existing.camera_controls)
+        current = load_calibration(args.output if os.path.exists(args.output) else None)
+        source = open_source(args.source, controls=opencv_controls(current.camera))
     except (CalibrationError, SourceError, ValueError) as exc:
         print(f"{prog}: {exc}", file=sys.stderr)
         return 1
@@ -148,7 +153,8 @@ def run_calibrate_ball(args: argparse.Namespace) -> int:
                     break
                 frames.append(frame.image)
         frames = frames[-args.frames:]
-        pick = pick_ball_colour(frames, pixel=args.pixel, region=args.region, base=existing.ball)
+        pick = pick_ball_colour(frames, pixel=args.pixel, region=args.region,
+                                base=BallThresholds.from_settings(current.ball))
     except (SourceError, ColourPickError) as exc:
         print(f"{prog}: {exc}", file=sys.stderr)
         return 1
@@ -160,26 +166,26 @@ def run_calibrate_ball(args: argparse.Namespace) -> int:
     print(f"check: detected in {len(found)}/{len(frames)} frame(s)"
           + (f"; last: {_describe(found[-1])}" if found else ""))
     try:
-        write_ball_thresholds(args.output, t)
-    except (CalibrationError, OSError) as exc:
+        write_overrides(args.output, t.overrides())
+    except CalibrationError as exc:
         print(f"{prog}: {args.output}: {exc}", file=sys.stderr)
+        return 1
+    except OSError as exc:
+        print(f"{prog}: cannot write {args.output}: {exc.strerror or exc}", file=sys.stderr)
         return 1
     print(f"wrote ball: to {args.output}")
     return 0
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    """Add `darwind vision` with its `detect` and `calibrate-ball` subcommands."""
-    parser = sub.add_parser("vision", help="ball detection on saved frames; ball-colour calibration")
+    """Add `darwind vision` with its `detect` subcommand."""
+    parser = sub.add_parser("vision", help="ball detection on saved frames")
     cmds = parser.add_subparsers(dest="vision_command", metavar="SUBCOMMAND", required=True)
 
     detect = cmds.add_parser("detect", help="print the ball detection for each image file")
     detect.add_argument("files", nargs="+", metavar="FILE", help="image files (PNG, JPEG, ...)")
     detect.add_argument("--json", action="store_true", help="one JSON object per file")
     detect.add_argument("--calibration", metavar="CALIB.yaml",
-                        help="take the ball thresholds from this file's 'ball:' section")
+                        help="per-robot calibration whose 'ball:' thresholds to use, merged over "
+                             "calibration/default.yaml (default: the stock thresholds)")
     detect.set_defaults(func=run_detect)
-
-    calibrate = cmds.add_parser("calibrate-ball", help="learn the ball colour and write it to a calibration file")
-    add_calibrate_ball_arguments(calibrate)
-    calibrate.set_defaults(func=run_calibrate_ball)

@@ -13,23 +13,26 @@ laws (darwind.behaviour.head.BallPresence) also treat a silent vision as lost, s
 a driver call cannot keep the robot following a stale ball.
 
 The child paces sources that are not live (files, synthetic) at their fps. It uses one OpenCV
-thread: at 320×240 threads cost more than they give, and the loop must keep a core. The parent
-side imports no OpenCV; ``set_gaze`` feeds the head angles to a synthetic source (a real camera
-needs no telling).
+thread: at 320×240 threads cost more than they give, and the loop must keep a core. It runs
+under normal time sharing, not the daemon's real-time policy. The parent side imports no
+OpenCV; ``set_gaze`` feeds the head angles to a synthetic source (a real camera needs no
+telling): two floats in shared memory, written without a lock, so the loop can call it every
+cycle.
 """
 
 from __future__ import annotations
 
 import logging
 import multiprocessing
+import os
 import signal
 import threading
 import time
 from multiprocessing.connection import Connection
-from typing import Any, Mapping
+from typing import Any
 
 from darwind.mailbox import Latest
-from darwind.vision.calibration import BallThresholds
+from darwind.vision.calibration import BallThresholds, CameraControls
 from darwind.vision.observation import Observation, Status
 from darwind.vision.spec import FRAME_RATE, FRAME_SIZE, SourceSpec, parse_source_spec
 
@@ -41,18 +44,23 @@ _STOP_POLL_S = 0.05
 
 
 class VisionProcess:
-    """Owns the vision child process and the thread that feeds its observations to a Latest."""
+    """Owns the vision child process and the thread that feeds its observations to a Latest.
+
+    ``thresholds`` and ``controls`` come from the calibration (darwind.vision.calibration:
+    ``BallThresholds.from_settings(cal.ball)``, ``opencv_controls(cal.camera)``); both are
+    pickled to the child, which applies the controls each time it opens a camera.
+    """
 
     def __init__(self, spec: str | SourceSpec, latest: Latest[Observation], *,
                  thresholds: BallThresholds = BallThresholds(),
-                 controls: Mapping[str, float] | None = None, width: int = FRAME_SIZE[0],
+                 controls: CameraControls = (), width: int = FRAME_SIZE[0],
                  height: int = FRAME_SIZE[1], fps: float = FRAME_RATE, retry_s: float = RETRY_S) -> None:
         self.spec = parse_source_spec(spec) if isinstance(spec, str) else spec
         if self.spec.kind == "none":
             raise ValueError("camera: none has no vision process to start")
         self.latest = latest
         self.retry_s = retry_s
-        self._child_args = (self.spec, thresholds, dict(controls or {}), (width, height), fps, retry_s)
+        self._child_args = (self.spec, thresholds, tuple(controls), (width, height), fps, retry_s)
         self._ctx = multiprocessing.get_context("spawn")
         self._gaze = self._ctx.RawArray("d", 2)
         self._stopping = threading.Event()
@@ -165,11 +173,15 @@ def _sleep(stop: Any, seconds: float) -> None:
         time.sleep(min(left, _STOP_POLL_S))
 
 
-def _child_main(spec: SourceSpec, thresholds: BallThresholds, controls: dict[str, float],
+def _child_main(spec: SourceSpec, thresholds: BallThresholds, controls: CameraControls,
                 size: tuple[int, int], fps: float, retry_s: float, conn: Connection,
                 stop: Any, gaze: Any) -> None:
     """The vision process: open, read, detect, send; reopen after a failure; exit on stop."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the daemon's to handle; it stops us
+    # A child inherits the daemon's SCHED_FIFO (darwind.daemon.enable_realtime runs before vision
+    # starts). Vision is best effort: at the loop's priority a slow frame could hold the loop's
+    # core, so it goes back to normal time sharing (lowering a policy needs no privilege).
+    os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
     import cv2
 
     from darwind.vision.detect import detect_ball

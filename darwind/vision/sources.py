@@ -21,12 +21,12 @@ import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Mapping
+from typing import Any
 
 import cv2
 import numpy as np
 
-from darwind.vision.calibration import CAMERA_CONTROLS, check_camera_controls
+from darwind.vision.calibration import CameraControls
 from darwind.vision.detect import FOV_DEG
 from darwind.vision.spec import (FRAME_RATE, FRAME_SIZE, SourceSpec, SyntheticScene, hsv_colour,
                                  parse_source_spec)
@@ -93,22 +93,21 @@ class CameraSource(FrameSource):
     """A V4L2 camera (cv2.CAP_V4L2), YUYV at width×height@fps, frames flipped in both axes.
 
     The DARwIn-OP's camera sits upside down in the head, so the ROBOTIS framework flips every
-    frame horizontally and vertically; ``flip=True`` does the same. ``controls`` are V4L2 values
-    by the names of darwind.vision.calibration.CAMERA_CONTROLS, applied auto switches first; a
-    control the driver refuses is logged, not fatal (cameras differ in what they offer).
+    frame horizontally and vertically; ``flip=True`` does the same. ``controls`` are the
+    ``VideoCapture.set`` calls of the calibration's camera section, in order (automatics first:
+    darwind.vision.calibration.opencv_controls); a control the driver refuses is logged, not
+    fatal (cameras differ in what they offer).
     """
 
     live = True
 
     def __init__(self, device: int | str, *, width: int = FRAME_SIZE[0], height: int = FRAME_SIZE[1],
-                 fps: float = FRAME_RATE, controls: Mapping[str, float] | None = None,
-                 flip: bool = True) -> None:
+                 fps: float = FRAME_RATE, controls: CameraControls = (), flip: bool = True) -> None:
         self.device = device
         self.size = (width, height)
         self.fps = fps
         self.flip = flip
         self._index = 0
-        checked = check_camera_controls(controls or {})
         cap = cv2.VideoCapture(device, cv2.CAP_V4L2)
         if not cap.isOpened():
             cap.release()
@@ -119,9 +118,7 @@ class CameraSource(FrameSource):
         cap.set(cv2.CAP_PROP_FRAME_HEIGHT, height)
         cap.set(cv2.CAP_PROP_FPS, fps)
         cap.set(cv2.CAP_PROP_BUFFERSIZE, 2)  # fewer queued frames, less latency (ROBOTIS: 4)
-        for name in CAMERA_CONTROLS:  # CAMERA_CONTROLS' order: auto switches first
-            if name in checked and not cap.set(getattr(cv2, CAMERA_CONTROLS[name]), checked[name]):
-                log.warning("camera %s refused control %s=%g", device, name, checked[name])
+        apply_controls(cap, controls, device)
         got = (int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT)))
         if got != self.size:
             log.info("camera %s delivers %dx%d; frames are resized to %dx%d", device, *got, *self.size)
@@ -146,6 +143,17 @@ class CameraSource(FrameSource):
         if self._cap is not None:
             self._cap.release()
             self._cap = None
+
+
+def apply_controls(cap: Any, controls: CameraControls, device: int | str) -> None:
+    """Set each (cv2 property name, value) on an open capture (a cv2.VideoCapture), in order.
+
+    A refusal is logged and the rest are still set: a camera without, say, a white-balance
+    temperature control still works with the others.
+    """
+    for name, value in controls:
+        if not cap.set(getattr(cv2, name), value):
+            log.warning("camera %s refused %s=%g", device, name, value)
 
 
 def _fit(image: np.ndarray, size: tuple[int, int]) -> np.ndarray:
@@ -394,7 +402,7 @@ def _draw_ball(img: np.ndarray, where: BallTruth, colour: np.ndarray, light: np.
 
 
 def open_source(spec: str | SourceSpec, *, width: int = FRAME_SIZE[0], height: int = FRAME_SIZE[1],
-                fps: float = FRAME_RATE, controls: Mapping[str, float] | None = None) -> FrameSource | None:
+                fps: float = FRAME_RATE, controls: CameraControls = ()) -> FrameSource | None:
     """Open the source a ``--camera`` value names (None for "none"); SourceError if it cannot."""
     parsed = parse_source_spec(spec) if isinstance(spec, str) else spec
     if parsed.kind == "none":

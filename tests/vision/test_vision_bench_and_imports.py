@@ -1,4 +1,7 @@
-"""`darwind bench vision` figures, and which modules may be imported without OpenCV."""
+"""`darwind bench vision` detection figures, and which modules may be imported without OpenCV.
+
+The loop-lateness figures, which run the daemon, are tested in tests/vision_e2e.
+"""
 
 from __future__ import annotations
 
@@ -12,7 +15,7 @@ from darwind.bench import vision as bench_vision
 def test_bench_yields_the_figures() -> None:
     parser = argparse.ArgumentParser()
     bench_vision.add_arguments(parser)
-    args = parser.parse_args(["--frames", "60", "--seconds", "0.3"])
+    args = parser.parse_args(["--frames", "60", "--seconds", "0.3", "--loop-seconds", "0"])
     figures = {f["figure"]: f for f in bench_vision.run(args)}
     assert set(figures) == {"vision_detect_ms_p50", "vision_detect_ms_p99",
                             "vision_detect_found_fraction", "vision_cpu_pct_at_30fps"}
@@ -27,6 +30,7 @@ def test_daemon_side_modules_do_not_import_opencv() -> None:
     code = ("import sys\n"
             "import darwind.vision.process, darwind.vision.spec, darwind.vision.calibration\n"
             "import darwind.vision.cli, darwind.behaviour.head, darwind.behaviour.ball_follow\n"
+            "import darwind.loop, darwind.daemon, darwind.robot.calibrate, darwind.bench.vision\n"
             "assert 'cv2' not in sys.modules, 'cv2 imported'\n")
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert result.returncode == 0, result.stderr

@@ -1,17 +1,21 @@
-"""Ball thresholds: ColorFinder units to OpenCV's, validation, and the calibration file."""
+"""Vision's side of the one calibration schema: thresholds in ColorFinder and OpenCV units,
+thresholds to and from the calibration file, and the camera section as OpenCV controls."""
 
 from __future__ import annotations
 
-import os
+import dataclasses
+import logging
 
 import cv2
 import numpy as np
 import pytest
 import yaml
 
-from darwind.vision.calibration import (BallThresholds, CalibrationError, load_vision_calibration,
-                                        write_ball_thresholds)
+from darwind.robot.calibration import (CalibrationError, CameraSettings, load_calibration,
+                                       write_overrides)
+from darwind.vision.calibration import BallThresholds, opencv_controls
 from darwind.vision.detect import _hsv_bounds
+from darwind.vision.sources import apply_controls
 
 
 def colorfinder_accepts(h_deg: np.ndarray, s_pct: np.ndarray, v_pct: np.ndarray,
@@ -33,10 +37,15 @@ def test_default_thresholds_are_the_colorfinder_code_defaults() -> None:
     assert t.area_limits(76800) == pytest.approx((53.76, 23040.0))
 
 
+def test_built_in_defaults_are_the_stock_calibration() -> None:
+    assert BallThresholds.from_settings(load_calibration().ball) == BallThresholds()
+
+
 @pytest.mark.parametrize("t", [
     BallThresholds(),
     BallThresholds(hue_deg=120.0, hue_tolerance_deg=15.0, min_saturation_pct=45.0, min_value_pct=0.0),
     BallThresholds(hue_deg=0.0, hue_tolerance_deg=15.0),
+    BallThresholds(hue_deg=360.0, hue_tolerance_deg=15.0),  # the schema allows 360, the same as 0
     BallThresholds(hue_deg=225.0, hue_tolerance_deg=7.0, min_saturation_pct=60.0, min_value_pct=15.0),
     BallThresholds(hue_deg=179.0, hue_tolerance_deg=1.5),
 ])
@@ -53,69 +62,96 @@ def test_opencv_bounds_accept_exactly_what_colorfinder_accepts(t: BallThresholds
     assert np.array_equal(mask.reshape(-1) > 0, expected)
 
 
-@pytest.mark.parametrize("kwargs, message", [
-    ({"hue_deg": 360.0}, r"hue_deg: 360.0 is outside \[0, 360\)"),
-    ({"hue_tolerance_deg": 0.0}, r"hue_tolerance_deg: 0.0 is outside \(0, 180\]"),
-    ({"min_saturation_pct": -1.0}, "min_saturation_pct"),
-    ({"min_area_pct": 5.0, "max_area_pct": 4.0}, r"max_area_pct: 4.0 is outside \(5, 100\]"),
-    ({"min_value_pct": float("nan")}, "min_value_pct"),
-])
-def test_invalid_thresholds_name_key_value_and_range(kwargs: dict, message: str) -> None:
-    with pytest.raises(CalibrationError, match=message):
-        BallThresholds(**kwargs)
+def test_schema_edges_give_usable_windows() -> None:
+    assert BallThresholds(hue_tolerance_deg=0.0).hue_ranges() == []  # accepts nothing
+    # everything but the opposite hue, 176° (code 88), which the strict window leaves out
+    assert BallThresholds(hue_tolerance_deg=180.0).hue_ranges() == [(89, 179), (0, 87)]
+    assert BallThresholds(hue_deg=360.0).hue_ranges() == BallThresholds(hue_deg=0.0).hue_ranges()
+    assert BallThresholds(min_value_pct=100.0).min_value_code() == 255
 
 
-def test_from_mapping_fills_defaults_and_rejects_typos_and_text() -> None:
-    assert BallThresholds.from_mapping({"hue_deg": 60}) == BallThresholds(hue_deg=60.0)
-    with pytest.raises(CalibrationError, match="ball.hue: unknown key"):
-        BallThresholds.from_mapping({"hue": 60})
-    with pytest.raises(CalibrationError, match="ball.min_value_pct: expected a number"):
-        BallThresholds.from_mapping({"min_value_pct": "ten"})
-    with pytest.raises(CalibrationError, match=r"ball.hue_deg: 400.0 is outside"):
-        BallThresholds.from_mapping({"hue_deg": 400})
-
-
-def test_write_keeps_other_keys_and_mode_and_reads_back(tmp_path) -> None:
+def test_thresholds_come_from_the_per_robot_file_merged_over_the_default(tmp_path) -> None:
     path = tmp_path / "robot.yaml"
-    path.write_text("joints:\n  offsets: {head_pan: 3}\nball:\n  hue_deg: 10\ncamera:\n  gain: 200\n")
-    os.chmod(path, 0o640)
+    path.write_text("ball:\n  hue_deg: 60\n  min_area_pct: 0.3\n")
+    t = BallThresholds.from_settings(load_calibration(path).ball)
+    assert t == BallThresholds(hue_deg=60.0, min_area_pct=0.3)
+    assert all(isinstance(v, float) for v in dataclasses.astuple(t))
+
+
+def test_written_thresholds_keep_the_other_sections_and_load_back(tmp_path) -> None:
+    path = tmp_path / "robot.yaml"
+    path.write_text("joint_offsets:\n  head_pan: 3\nball:\n  hue_deg: 10\ncamera:\n  gain: 200\n")
     t = BallThresholds(hue_deg=118.5, hue_tolerance_deg=12.0, min_saturation_pct=40.0,
                        min_value_pct=20.0, min_area_pct=0.1, max_area_pct=12.0)
-    write_ball_thresholds(path, t)
+    write_overrides(path, t.overrides())
     data = yaml.safe_load(path.read_text())
-    assert data["joints"] == {"offsets": {"head_pan": 3}}
-    assert data["camera"] == {"gain": 200}
+    assert data["joint_offsets"] == {"head_pan": 3} and data["camera"] == {"gain": 200}
     assert data["ball"] == {"hue_deg": 118.5, "hue_tolerance_deg": 12.0, "min_saturation_pct": 40.0,
                             "min_value_pct": 20.0, "min_area_pct": 0.1, "max_area_pct": 12.0}
-    assert list(data) == ["joints", "ball", "camera"]
-    assert os.stat(path).st_mode & 0o777 == 0o640
-    loaded = load_vision_calibration(path)
-    assert loaded.ball == t and loaded.camera_controls == {"gain": 200.0}
+    loaded = load_calibration(path)
+    assert BallThresholds.from_settings(loaded.ball) == t and loaded.camera.gain == 200
     assert [p.name for p in tmp_path.iterdir()] == ["robot.yaml"]  # no temporary file left
 
 
-def test_write_creates_a_new_file(tmp_path) -> None:
-    path = tmp_path / "new.yaml"
-    write_ball_thresholds(path, BallThresholds())
-    assert load_vision_calibration(path).ball == BallThresholds()
-
-
-def test_load_without_vision_sections_gives_defaults(tmp_path) -> None:
-    path = tmp_path / "c.yaml"
-    path.write_text("imu: {gyro_bias: [0, 0, 0]}\n")
-    loaded = load_vision_calibration(path)
-    assert loaded.ball == BallThresholds() and loaded.camera_controls is None
-
-
-@pytest.mark.parametrize("text, message", [
-    ("- a\n- b\n", "expected a mapping at the top level"),
-    ("ball: [1, 2]\n", "ball: expected a mapping"),
-    ("camera: {shutter: 3}\n", "camera.shutter: unknown camera control"),
-    ("ball: {hue_deg: 10\n", "not valid YAML"),
+@pytest.mark.parametrize("t, message", [
+    (BallThresholds(hue_deg=400.0), "ball.hue_deg: 400.0 is out of range 0.0 .. 360.0 deg"),
+    (BallThresholds(min_area_pct=5.0, max_area_pct=4.0), "min_area_pct (5.0) must be below"),
 ])
-def test_load_errors_name_the_file_and_key(tmp_path, text: str, message: str) -> None:
-    path = tmp_path / "bad.yaml"
-    path.write_text(text)
-    with pytest.raises(CalibrationError, match=message) as info:
-        load_vision_calibration(path)
-    assert "bad.yaml" in str(info.value)
+def test_thresholds_outside_the_schema_are_not_written(tmp_path, t: BallThresholds,
+                                                       message: str) -> None:
+    path = tmp_path / "robot.yaml"
+    path.write_text("ball:\n  hue_deg: 10.0\n")
+    with pytest.raises(CalibrationError) as err:
+        write_overrides(path, t.overrides())
+    assert message in str(err.value)
+    assert path.read_text() == "ball:\n  hue_deg: 10.0\n"
+
+
+def camera(**values: int) -> CameraSettings:
+    """A camera section with every control at the driver default but those given."""
+    return CameraSettings(**{**{f.name: -1 for f in dataclasses.fields(CameraSettings)}, **values})
+
+
+def test_stock_camera_section_is_robotis_manual_exposure_and_gain() -> None:
+    assert opencv_controls(load_calibration().camera) == (
+        ("CAP_PROP_AUTO_EXPOSURE", 1), ("CAP_PROP_EXPOSURE", 1000.0), ("CAP_PROP_GAIN", 255.0))
+
+
+@pytest.mark.parametrize("values, expected", [
+    ({}, ()),
+    ({"white_balance": 4500}, (("CAP_PROP_AUTO_WB", 0), ("CAP_PROP_WB_TEMPERATURE", 4500.0))),
+    ({"gain": 80}, (("CAP_PROP_AUTO_EXPOSURE", 1), ("CAP_PROP_GAIN", 80.0))),
+    ({"brightness": 128, "saturation": 0}, (("CAP_PROP_BRIGHTNESS", 128.0),
+                                            ("CAP_PROP_SATURATION", 0.0))),
+    ({"saturation": 90, "white_balance": 5000, "exposure": 300, "gain": 10, "contrast": 32},
+     (("CAP_PROP_AUTO_EXPOSURE", 1), ("CAP_PROP_AUTO_WB", 0), ("CAP_PROP_EXPOSURE", 300.0),
+      ("CAP_PROP_GAIN", 10.0), ("CAP_PROP_WB_TEMPERATURE", 5000.0), ("CAP_PROP_CONTRAST", 32.0),
+      ("CAP_PROP_SATURATION", 90.0))),
+])
+def test_manual_values_switch_their_automatics_off_first(values: dict, expected: tuple) -> None:
+    assert opencv_controls(camera(**values)) == expected
+
+
+class FakeCapture:
+    """Records VideoCapture.set calls; refuses the properties it is told to."""
+
+    def __init__(self, refuse: set[int]) -> None:
+        self.calls: list[tuple[int, float]] = []
+        self.refuse = refuse
+
+    def set(self, prop: int, value: float) -> bool:
+        self.calls.append((prop, value))
+        return prop not in self.refuse
+
+
+def test_controls_reach_opencv_in_order_and_a_refusal_is_logged_not_fatal(caplog) -> None:
+    controls = opencv_controls(camera(exposure=300, gain=10, white_balance=5000, brightness=100,
+                                      contrast=20, saturation=30))
+    cap = FakeCapture(refuse={cv2.CAP_PROP_WB_TEMPERATURE})
+    with caplog.at_level(logging.WARNING, logger="darwind.vision.sources"):
+        apply_controls(cap, controls, "/dev/video0")
+    assert cap.calls == [(cv2.CAP_PROP_AUTO_EXPOSURE, 1), (cv2.CAP_PROP_AUTO_WB, 0),
+                         (cv2.CAP_PROP_EXPOSURE, 300.0), (cv2.CAP_PROP_GAIN, 10.0),
+                         (cv2.CAP_PROP_WB_TEMPERATURE, 5000.0), (cv2.CAP_PROP_BRIGHTNESS, 100.0),
+                         (cv2.CAP_PROP_CONTRAST, 20.0), (cv2.CAP_PROP_SATURATION, 30.0)]
+    assert "camera /dev/video0 refused CAP_PROP_WB_TEMPERATURE=5000" in caplog.text

@@ -1,4 +1,4 @@
-"""`darwind vision detect` and `darwind vision calibrate-ball`, through their argparse entry."""
+"""`darwind vision detect` and `darwind calibrate ball`, through their argparse entries."""
 
 from __future__ import annotations
 
@@ -10,6 +10,8 @@ import cv2
 import pytest
 import yaml
 
+from darwind.robot import calibrate
+from darwind.robot.calibration import load_calibration
 from darwind.vision import cli
 from darwind.vision.spec import SyntheticBall, SyntheticScene, hsv_colour
 from vision_helpers import render
@@ -18,7 +20,9 @@ from vision_helpers import render
 def run(argv: list[str]) -> int:
     """Parse argv the way darwind.cli does (register + func) and run it."""
     parser = argparse.ArgumentParser(prog="darwind")
-    cli.register(parser.add_subparsers(dest="command"))
+    commands = parser.add_subparsers(dest="command")
+    cli.register(commands)
+    calibrate.register(commands)
     args = parser.parse_args(argv)
     return args.func(args)
 
@@ -73,26 +77,28 @@ def test_detect_bad_calibration(frames, tmp_path, capsys) -> None:
     calib = tmp_path / "calib.yaml"
     calib.write_text("ball: {hue_deg: 720}\n")
     assert run(["vision", "detect", str(frames["red"]), "--calibration", str(calib)]) == 1
-    assert "hue_deg: 720.0 is outside [0, 360)" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert f"{calib}:1: ball.hue_deg: 720 is out of range 0.0 .. 360.0 deg" in err
 
 
 def test_missing_opencv_names_the_extra(frames, monkeypatch, capsys) -> None:
     monkeypatch.setitem(sys.modules, "cv2", None)  # import cv2 now raises ImportError
     assert run(["vision", "detect", str(frames["red"])]) == 1
     assert "pip install 'darwind[vision]'" in capsys.readouterr().err
-    assert run(["vision", "calibrate-ball", "--from", str(frames["red"]), "-o", "x.yaml"]) == 1
+    assert run(["calibrate", "ball", "--from", str(frames["red"]), "-o", "x.yaml"]) == 1
     assert "python3-opencv" in capsys.readouterr().err
 
 
 def test_calibrate_ball_from_a_file_keeps_other_keys(frames, tmp_path, capsys) -> None:
     out = tmp_path / "robot.yaml"
-    out.write_text("imu:\n  gyro_bias: [1, 2, 3]\nball:\n  min_area_pct: 0.2\n")
-    assert run(["vision", "calibrate-ball", "--from", str(frames["green"]), "--pixel", "230,152",
+    out.write_text("imu:\n  gyro_bias_counts: {x: 511.0, y: 512.5, z: 513.0}\n"
+                   "ball:\n  min_area_pct: 0.2\n")
+    assert run(["calibrate", "ball", "--from", str(frames["green"]), "--pixel", "230,152",
                 "-o", str(out)]) == 0
     report = capsys.readouterr().out
     assert "detected in 1/1 frame(s)" in report and f"wrote ball: to {out}" in report
     data = yaml.safe_load(out.read_text())
-    assert data["imu"] == {"gyro_bias": [1, 2, 3]}
+    assert data["imu"] == {"gyro_bias_counts": {"x": 511.0, "y": 512.5, "z": 513.0}}
     assert abs(data["ball"]["hue_deg"] - 120.0) < 4.0
     assert data["ball"]["min_area_pct"] == 0.2  # not learnt: kept from the file
     assert set(data["ball"]) == {"hue_deg", "hue_tolerance_deg", "min_saturation_pct",
@@ -103,10 +109,11 @@ def test_calibrate_ball_from_a_file_keeps_other_keys(frames, tmp_path, capsys) -
 
 def test_calibrate_ball_from_synthetic_frames_by_region(tmp_path, capsys) -> None:
     out = tmp_path / "new.yaml"
-    assert run(["vision", "calibrate-ball", "--from", "synthetic:x=100,y=100,r=25,hue=225,sat=80",
+    assert run(["calibrate", "ball", "--from", "synthetic:x=100,y=100,r=25,hue=225,sat=80",
                 "--region", "90,90,20,20", "--frames", "4", "-o", str(out)]) == 0
     assert "from 4 frame(s)" in capsys.readouterr().out
-    assert abs(yaml.safe_load(out.read_text())["ball"]["hue_deg"] - 225.0) < 4.0
+    assert abs(load_calibration(out).ball.hue_deg - 225.0) < 4.0
+    assert list(yaml.safe_load(out.read_text())) == ["ball"]  # a per-robot file: only what differs
 
 
 @pytest.mark.parametrize("argv, message", [
@@ -118,12 +125,27 @@ def test_calibrate_ball_from_synthetic_frames_by_region(tmp_path, capsys) -> Non
 ])
 def test_calibrate_ball_errors(tmp_path, capsys, argv: list[str], message: str) -> None:
     out = tmp_path / "c.yaml"
-    assert run(["vision", "calibrate-ball", *argv, "-o", str(out)]) == 1
+    assert run(["calibrate", "ball", *argv, "-o", str(out)]) == 1
     assert message in capsys.readouterr().err
     assert not out.exists()
 
 
 def test_pixel_and_region_syntax_is_checked(capsys) -> None:
     with pytest.raises(SystemExit):
-        run(["vision", "calibrate-ball", "--from", "x.png", "--pixel", "12", "-o", "c.yaml"])
+        run(["calibrate", "ball", "--from", "x.png", "--pixel", "12", "-o", "c.yaml"])
     assert "expected X,Y" in capsys.readouterr().err
+
+
+def test_calibrate_ball_refuses_a_broken_calibration_file(frames, tmp_path, capsys) -> None:
+    out = tmp_path / "robot.yaml"
+    out.write_text("camera:\n  gain: 300\n")
+    assert run(["calibrate", "ball", "--from", str(frames["red"]), "-o", str(out)]) == 1
+    assert f"{out}:2: camera.gain: 300 is out of range" in capsys.readouterr().err
+    assert out.read_text() == "camera:\n  gain: 300\n"
+
+
+def test_ball_calibration_has_one_command() -> None:
+    parser = argparse.ArgumentParser(prog="darwind")
+    cli.register(parser.add_subparsers(dest="command"))
+    with pytest.raises(SystemExit):
+        parser.parse_args(["vision", "calibrate-ball", "--from", "x.png", "-o", "c.yaml"])

@@ -11,6 +11,7 @@ import cv2
 import pytest
 
 from darwind.mailbox import Latest
+from darwind.vision.calibration import BallThresholds
 from darwind.vision.observation import Observation, Status
 from darwind.vision.process import VisionProcess
 from darwind.vision.spec import SyntheticBall, SyntheticScene
@@ -81,6 +82,31 @@ def test_no_ball_frames_are_reported() -> None:
         observation = wait_for(latest, lambda o: o.status is not Status.LOST)
         assert observation.status is Status.NO_BALL and observation.detection is None
         assert observation.ball is None
+
+
+def test_thresholds_reach_the_child() -> None:
+    latest: Latest[Observation] = Latest()
+    with VisionProcess("synthetic:hue=120", latest, thresholds=BallThresholds(hue_deg=120.0)):
+        observation = wait_for(latest, lambda o: o.status is not Status.LOST)
+        assert observation.status is Status.BALL  # with the default (red) window: NO_BALL
+
+
+def test_child_leaves_the_daemons_real_time_policy() -> None:
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+    except PermissionError:
+        pytest.skip("needs SCHED_FIFO (root, or LimitRTPRIO), as the daemon has on the robot")
+    latest: Latest[Observation] = Latest()
+    vision = VisionProcess("synthetic", latest)
+    try:
+        vision.start()  # spawned from a SCHED_FIFO thread, as darwind run does
+    finally:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    try:
+        wait_for(latest, lambda o: o.status is Status.BALL)
+        assert os.sched_getscheduler(vision.pid) == os.SCHED_OTHER
+    finally:
+        vision.stop()
 
 
 def test_dead_child_is_reported_and_replaced() -> None:

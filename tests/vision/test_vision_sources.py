@@ -8,7 +8,6 @@ import cv2
 import numpy as np
 import pytest
 
-from darwind.vision.calibration import CalibrationError
 from darwind.vision.detect import FOV_DEG, detect_ball
 from darwind.vision.sources import (CameraLost, CameraSource, FileSource, SourceError, SyntheticSource,
                                     open_source)
@@ -129,13 +128,6 @@ def test_file_errors_name_the_file(tmp_path) -> None:
 def test_missing_camera_raises_camera_lost() -> None:
     with pytest.raises(CameraLost, match="/dev/video-darwind-test-absent"):
         CameraSource("/dev/video-darwind-test-absent")
-
-
-def test_camera_controls_are_checked_before_opening() -> None:
-    with pytest.raises(CalibrationError, match="camera.exposur: unknown camera control"):
-        CameraSource("/dev/video-darwind-test-absent", controls={"exposur": 100})
-    with pytest.raises(CalibrationError, match="camera.gain: expected a number"):
-        CameraSource("/dev/video-darwind-test-absent", controls={"gain": "high"})
 
 
 def test_parse_source_spec_forms() -> None:
