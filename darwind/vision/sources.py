@@ -89,6 +89,14 @@ class FrameSource(abc.ABC):
 # --- camera -------------------------------------------------------------------------------------
 
 
+    def _frame(self, image: np.ndarray, stamp: float) -> Frame:
+        """A captured or decoded image as the next Frame: sized, flipped if this source flips."""
+        image = _fit(image, self.size)
+        if self.flip:
+            image = cv2.flip(image, -1)
+        self._index += 1
+        return Frame(image, stamp, self._index - 1)
+
 class CameraSource(FrameSource):
     """A V4L2 camera (cv2.CAP_V4L2), YUYV at width×height@fps, frames flipped in both axes.
 
@@ -132,11 +140,7 @@ class CameraSource(FrameSource):
         stamp = time.monotonic()
         if not ok or image is None:
             raise CameraLost(f"camera {self.device!r} stopped delivering frames")
-        image = _fit(image, self.size)
-        if self.flip:
-            image = cv2.flip(image, -1)
-        self._index += 1
-        return Frame(image, stamp, self._index - 1)
+        return self._frame(image, stamp)
 
     def close(self) -> None:
         """Release the V4L2 device."""
@@ -224,11 +228,7 @@ class FileSource(FrameSource):
         else:
             return None
         stamp = time.monotonic()
-        image = _fit(image, self.size)
-        if self.flip:
-            image = cv2.flip(image, -1)
-        self._index += 1
-        return Frame(image, stamp, self._index - 1)
+        return self._frame(image, stamp)
 
     def close(self) -> None:
         """Release the video, if one is open; further reads return None."""
