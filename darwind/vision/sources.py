@@ -97,6 +97,7 @@ class FrameSource(abc.ABC):
         self._index += 1
         return Frame(image, stamp, self._index - 1)
 
+
 class CameraSource(FrameSource):
     """A V4L2 camera (cv2.CAP_V4L2), YUYV at width×height@fps, frames flipped in both axes.
 
