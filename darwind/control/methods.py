@@ -96,15 +96,30 @@ def method_table(tables: Tables) -> tuple[Method, ...]:
                          f"{', '.join(f for f in WATCH_FIELDS if f not in fields)}, "
                          "which darwinctl watch shows")
     walk_now = {"compass": 8.0, "turn": 0.0, "omega": 5.236}
+    # regulation.set's example switches the last mechanism off (all are on at start-up);
+    # darwinctl's tables know no mechanism names, so its example switches all, answer unshown.
+    mechanisms = tuple(tables.mechanisms or ())
+    regulation_example = (
+        Example({"enabled": False, "mechanism": mechanisms[-1]},
+                {m: m != mechanisms[-1] for m in mechanisms}) if mechanisms
+        else Example({"enabled": False}, {}))
     return (
-        Method("status", doc="The daemon's state: mode, walking, torque, posture, faults, loop "
-               "timing, connected clients.",
-               example=Example({}, {"version": "0.1.0", "mode": "walk", "walking": True,
-                                    "torque": True, "faults": [],
-                                    "loop": {"cycles": 12000, "lateness_p99_ms": 0.21,
-                                             "overruns": 0}, "clients": 1})),
-        Method("walk.start", doc="Start walking with the walk parameters in force "
-               "(mode becomes walk).", example=Example({}, {"walking": True})),
+        Method("status", doc="The daemon's state: mode, whether it is ready (standing after "
+               "start-up), walking (and stopped: the walk has ramped down), the gait preset, "
+               "torque, the CPG phases, the walk command, the head target, the load on each "
+               "foot, the active faults with their reasons, loop timing (cycles, overruns, "
+               "skipped deadlines, the last cycle's lateness) and the bus counters.",
+               example=Example({}, {"mode": "walk", "ready": True, "walking": True,
+                                    "stopped": False, "preset": "table2", "torque": True,
+                                    "phases": [1.571, -1.571],
+                                    "command": walk_now, "head": [0.0, 10.0],
+                                    "feet_n": [14.2, 13.9], "faults": {}, "cycles": 12000,
+                                    "overruns": 0, "skipped": 0, "lateness_ms": 0.05,
+                                    "bus": {"tx_bytes": 1944000, "rx_bytes": 2628000,
+                                            "port_errors": 0, "demotions": 0}})),
+        Method("walk.start", doc="Start walking with the walk parameters in force (mode idle "
+               "becomes walk; refused in the safe state and while faults that stop the walk are "
+               "active).", example=Example({}, {"walking": True, "mode": "walk"})),
         Method("walk.stop", doc="Stop walking: finish the step and stand in the offset posture.",
                example=Example({}, {"walking": False})),
         Method("walk.set", _optional(tables.walk),
@@ -117,21 +132,23 @@ def method_table(tables: Tables) -> tuple[Method, ...]:
                doc="Load a gait preset (the seed's Tables 1-3). Answers the walk parameters "
                "in force.",
                example=Example({"name": "table2"}, {"compass": 9.0, "turn": 0.0,
-                                                    "omega": 5.236})),
+                                                    "omega": 5.236, "preset": "table2"})),
         Method("mode.set", (Param("mode", str, choices=MODES, required=True,
                                   doc="what the robot does"),),
                doc="Switch behaviour: idle (stand), walk (walk.set commands), ball_follow "
-               "(head tracks the ball, walk follows the head), head_manual (head.set commands).",
-               example=Example({"mode": "ball_follow"}, {"mode": "ball_follow",
-                                                         "previous": "idle"})),
+               "(head tracks the ball, walk follows the head), head_manual (head.set commands). "
+               'From the safe state the robot first stands up: the answer is {"mode": '
+               '"starting", "then": MODE} and status says the mode once it stands.',
+               example=Example({"mode": "ball_follow"}, {"mode": "ball_follow"})),
         Method("head.set", _optional(tables.head),
-               doc="Point the head (in head_manual mode); angles beyond the joint limits are "
-               "refused, not clamped.",
+               doc="Point the head (in any mode but ball_follow, where the tracker drives it); "
+               "angles beyond the joint limits are refused, not clamped.",
                example=Example({"pan": 10, "tilt": -5}, {"pan": 10.0, "tilt": -5.0})),
         Method("torque.set", (Param("enabled", bool, required=True,
                                     doc="true: servos hold their goal; false: limp"),),
-               doc="Switch the servos' torque on or off (off stops walking first).",
-               example=Example({"enabled": True}, {"torque": True})),
+               doc="Switch the servos' torque on or off. Off stops walking and leaves the robot "
+               "limp in the safe state; on holds it where it is, and mode.set stands it up.",
+               example=Example({"enabled": True}, {"torque": True, "mode": "idle"})),
         Method("posture.set", (Param("name", str, choices=tables.postures, required=True,
                                      doc="a named posture of the robot"),),
                doc="Move to a named posture (stops walking first).",
@@ -141,11 +158,10 @@ def method_table(tables: Tables) -> tuple[Method, ...]:
                 Param("mechanism", str, choices=tables.mechanisms,
                       doc="which phase-regulation mechanism; omitted: all")) +
                _optional(tables.regulation),
-               doc="Phase regulation from the foot sensors: switch a mechanism on or off and "
-               "set its parameters.",
-               example=Example({"enabled": False, "mechanism": "delay_liftoff"},
-                               {"advance_touchdown": True, "delay_touchdown": True,
-                                "advance_liftoff": True, "delay_liftoff": False})),
+               doc="Phase regulation from the foot sensors: switch a mechanism (or all) on or "
+               "off and set its parameters. Answers each mechanism's state and the parameters "
+               "set.",
+               example=regulation_example),
         Method("calibration.reload", doc="Re-read the calibration files; applied at the next "
                "cycle if valid, otherwise refused with the key, value and range at fault.",
                example=Example({}, {"file": "/etc/darwind/calibration.yaml"})),
@@ -167,7 +183,7 @@ def method_table(tables: Tables) -> tuple[Method, ...]:
                example=Example({"subscription": 1}, {"unsubscribed": [1]})),
         Method("estop", doc="Emergency stop: the configured safe state (crouch or torque off) "
                "at the next cycle, whatever the mode.",
-               example=Example({}, {"safe_state": "crouch"})),
+               example=Example({}, {"mode": "safe", "safe_state": "crouch"})),
     )
 
 

@@ -288,7 +288,12 @@ class ControlServer:
 
     # -- binding -----------------------------------------------------------------------------
 
-    def _bind(self, path: str) -> socket.socket:
+    @classmethod
+    def prepare(cls, path: str) -> None:
+        """Make the socket's directory and clear a stale socket file, or raise ServerError if no
+        socket can be bound at `path` (another daemon listens there, it is no socket, the path is
+        too long, the directory cannot be made). The daemon calls this before it moves the robot,
+        so a second daemon stops before it touches anything; ``start`` calls it again."""
         directory = os.path.dirname(os.path.abspath(path))
         try:
             os.mkdir(directory, 0o750)
@@ -302,11 +307,19 @@ class ControlServer:
         except OSError as exc:
             raise ServerError(f"cannot create the socket directory {directory}: {exc.strerror}; "
                               "give --socket a path in a directory you may write") from None
-        self._remove_stale(path)
-        temporary = f"{path}.{os.getpid()}~"
-        if len(os.fsencode(temporary)) >= 108:
+        cls._remove_stale(path)
+        if len(os.fsencode(cls._temporary(path))) >= 108:
             raise ServerError(f"socket path {path} is too long for a Unix socket "
                               "(keep it under 96 bytes)")
+
+    @staticmethod
+    def _temporary(path: str) -> str:
+        """The name the socket is bound under before it is renamed into place."""
+        return f"{path}.{os.getpid()}~"
+
+    def _bind(self, path: str) -> socket.socket:
+        self.prepare(path)
+        temporary = self._temporary(path)
         sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM | socket.SOCK_CLOEXEC)
         try:
             if os.path.lexists(temporary):

@@ -3,31 +3,29 @@ hand closures to the loop's inbox, and telemetry from the ring.
 
 Validation happens here, in the server's thread, against the owners' tables (the CPG's parameter
 specs, the head's limits, the presets, the postures, the telemetry record); the loop only ever
-runs a closure that was already checked. Slow work (reading calibration YAML) is done here too,
-and only its result crosses into the loop.
+runs a closure that was already checked. Slow work (reading calibration and preset YAML) is done
+here too, and only its result crosses into the loop.
 """
 
 from __future__ import annotations
 
 import contextlib
-import logging
 import math
 from typing import TYPE_CHECKING, Any, Callable, Iterator, Mapping
 
-from darwind.control.jsonrpc import COMMAND_FAILED, Param, RpcError
+from darwind.control.jsonrpc import COMMAND_FAILED, INVALID_PARAMS, Param, RpcError
 from darwind.control.methods import Tables, build_methods
 from darwind.control.server import ControlServer, ServerConfig, socket_path
 from darwind.cpg.core import MECHANISMS
-from darwind.cpg.params import preset_names
+from darwind.cpg.params import ParamError, load_preset, preset_names
 from darwind.mailbox import Pending
 from darwind.robot.postures import POSTURES
 from darwind.telemetry.record import FAULT_BITS, FIELDS, MODES, names_of
 
 if TYPE_CHECKING:
+    from darwind.config import DaemonConfig
     from darwind.daemon import Daemon
     from darwind.loop import Loop
-
-log = logging.getLogger("darwind.control")
 
 # walk.set's protocol names for the CPG's parameters; every other CPG name passes as is.
 WALK_ALIASES = {"compass": "A_compass", "turn": "A_turn"}
@@ -92,30 +90,42 @@ def handlers_for(daemon: Daemon) -> dict[str, Callable[[dict[str, Any]], Any]]:
     def walk_set(p: dict[str, Any]) -> Pending:
         values = {WALK_ALIASES.get(k, k): v for k, v in p.items() if v is not None}
         if not values:
-            raise RpcError(-32602, "walk.set: name at least one parameter, e.g. "
+            raise RpcError(INVALID_PARAMS, "walk.set: name at least one parameter, e.g. "
                            '{"compass": 8}')
-        return on_loop(lambda lp: _walk_result(lp.walk_set(values)))
+        return on_loop(lambda lp: _walk_result(lp.walk_set(values), lp))
+
+    def gait_preset(p: dict[str, Any]) -> Pending:
+        name = p["name"]
+        try:  # the YAML is read here, not on the loop's thread
+            values = load_preset(name, loop.cpg.specs)
+        except ParamError as exc:
+            raise RpcError(COMMAND_FAILED, f"gait.preset: {exc}") from None
+        return on_loop(lambda lp: _walk_result(lp.gait_preset(name, values), lp))
 
     def regulation_set(p: dict[str, Any]) -> Pending:
-        mech = p.get("mechanism")
-        values: dict[str, Any] = {k: v for k, v in p.items()
-                                  if k in REGULATION_PARAMS and v is not None}
-        if mech is None:
-            values["regulation"] = p["enabled"]
-            if p["enabled"]:
-                values.update({f"reg_{m}": True for m in MECHANISMS})
-        else:
-            values[f"reg_{mech}"] = p["enabled"]
-            if p["enabled"]:
-                values["regulation"] = True
-        return on_loop(lambda lp: _regulation_result(lp, lp.walk_set(values)))
+        # The master switch follows the mechanisms: on while any of them is, so that switching
+        # everything off and then one mechanism on leaves exactly that one on.
+        enabled = p["enabled"]
+        named = p.get("mechanism")
+        switches = {f"reg_{m}": enabled for m in (MECHANISMS if named is None else (named,))}
+        params = {k: v for k, v in p.items() if k in REGULATION_PARAMS and v is not None}
+
+        def apply(lp: Loop) -> dict[str, Any]:
+            on = {m: switches.get(f"reg_{m}", bool(lp.cpg.get(f"reg_{m}"))) for m in MECHANISMS}
+            lp.walk_set({**params, **switches, "regulation": any(on.values())})
+            return _regulation_result(lp, params)
+        return on_loop(apply)
 
     def calibration_reload(p: dict[str, Any]) -> Pending:
         from darwind.robot.calibration import CalibrationError, load_calibration
         try:
             calibration = load_calibration(daemon.args.calibration)
         except CalibrationError as exc:
-            raise RpcError(COMMAND_FAILED, str(exc)) from None
+            problems = [{"key": pr.key, "message": pr.message,
+                         "where": None if pr.origin is None else str(pr.origin)}
+                        for pr in exc.problems]
+            raise RpcError(COMMAND_FAILED, f"calibration.reload: {exc}; the calibration in "
+                           "force is unchanged", {"problems": problems}) from None
 
         def apply(lp: Loop) -> dict[str, Any]:
             lp.apply_calibration(calibration)
@@ -128,7 +138,7 @@ def handlers_for(daemon: Daemon) -> dict[str, Callable[[dict[str, Any]], Any]]:
         "walk.start": lambda p: on_loop(lambda lp: lp.walk_start()),
         "walk.stop": lambda p: on_loop(lambda lp: lp.walk_stop()),
         "walk.set": walk_set,
-        "gait.preset": lambda p: on_loop(lambda lp: _walk_result(lp.gait_preset(p["name"]), lp)),
+        "gait.preset": gait_preset,
         "mode.set": lambda p: on_loop(lambda lp: lp.set_mode(p["mode"])),
         "head.set": lambda p: on_loop(lambda lp: lp.set_head(p.get("pan"), p.get("tilt"))),
         "torque.set": lambda p: on_loop(lambda lp: lp.set_torque(p["enabled"])),
@@ -139,19 +149,31 @@ def handlers_for(daemon: Daemon) -> dict[str, Callable[[dict[str, Any]], Any]]:
     }
 
 
-def _walk_result(values: Mapping[str, Any], loop: Loop | None = None) -> dict[str, Any]:
+def _walk_result(values: Mapping[str, Any], loop: Loop) -> dict[str, Any]:
+    """The walk command in force (compass, turn, ω) and the values just set, by protocol name."""
     aliased = {v: k for k, v in WALK_ALIASES.items()}
-    if loop is not None:
-        values = {n: loop.cpg.get(n) for n in ("A_compass", "A_turn", "omega")} | dict(values)
+    values = {n: loop.cpg.get(n) for n in ("A_compass", "A_turn", "omega")} | dict(values)
     return {aliased.get(k, k): v for k, v in values.items()}
 
 
-def _regulation_result(loop: Loop, _: Any) -> dict[str, Any]:
+def _regulation_result(loop: Loop, params: Mapping[str, Any]) -> dict[str, Any]:
+    """Each mechanism's state now, and the regulation parameters just set."""
     cpg = loop.cpg
     on = bool(cpg.get("regulation"))
     out: dict[str, Any] = {m: on and bool(cpg.get(f"reg_{m}")) for m in MECHANISMS}
-    out.update({n: cpg.get(n) for n in REGULATION_PARAMS if n in cpg.specs})
+    out.update({n: cpg.get(n) for n in params})
     return out
+
+
+def server_config(config: DaemonConfig, path: str) -> ServerConfig:
+    """The server's limits and allow-list from the daemon configuration's socket section."""
+    sock = config.socket
+    defaults = ServerConfig(path=path)
+    return ServerConfig(
+        path=path,
+        allow_uids=defaults.allow_uids | frozenset(sock.allow_uids),
+        allow_gids=frozenset(sock.allow_gids) or defaults.allow_gids,
+        max_clients=sock.max_clients, rate=sock.rate, burst=max(defaults.burst, defaults.max_batch))
 
 
 @contextlib.contextmanager
@@ -159,17 +181,10 @@ def start_control(daemon: Daemon) -> Iterator[ControlServer]:
     """The command socket for a daemon whose loop exists, stopped on exit."""
     loop = daemon.loop
     assert loop is not None
-    sock = daemon.config.socket
-    defaults = ServerConfig(path=socket_path(daemon.args.socket))
-    config = ServerConfig(
-        path=defaults.path,
-        allow_uids=defaults.allow_uids | frozenset(sock.allow_uids),
-        allow_gids=frozenset(sock.allow_gids) or defaults.allow_gids,
-        max_clients=sock.max_clients, rate=sock.rate, burst=max(defaults.burst, defaults.max_batch))
+    config = server_config(daemon.config, socket_path(daemon.args.socket))
     server = ControlServer(build_methods(tables_for(loop), handlers_for(daemon)), config,
                            telemetry=telemetry_provider(loop))
     server.start()
-    log.info("command socket at %s", config.path)
     try:
         yield server
     finally:

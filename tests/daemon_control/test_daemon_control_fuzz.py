@@ -1,0 +1,245 @@
+"""Hypothesis throws random messages at a walking `darwind run --sim`: it must keep answering,
+keep walking, and keep its loop on time.
+
+Each example is one client's session: a few lines (requests to the daemon's real methods with
+mostly wrong params, batches, near-miss and random method names, any JSON, binary garbage, a
+too-deep nest, an over-long line) sent in random chunk sizes, sometimes ending in half a line,
+then a hang-up. Every byte the daemon sends back must be well-formed JSON-RPC, and afterwards a
+separate control connection's `status` must answer and say the robot still walks. The requests
+that could be valid are the ones that do not stop a walk (a valid `walk.set` or regulation value
+could: those get values no range accepts), so "still walking" is a fair demand.
+
+Lateness: the loop's wake-up lateness from the record file over the fuzz, against a baseline
+window of plain walking recorded just before in the same run. The daemon issue's target is
+p99 <= 0.3 ms on a quiet machine; this VM is noisy and the in-process simulated robot shares the
+daemon's CPU, so the test asserts that the fuzz costs at most FUZZ_P99_MARGIN_US on top of the
+baseline, and prints both.
+"""
+
+from __future__ import annotations
+
+import json
+import selectors
+import socket
+import time
+from typing import Any
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from daemon_control_helpers import MODE_CODE, RunningDaemon, between, settle_idle, wait_for
+from darwind.control import docs, jsonrpc
+from darwind.control.methods import method_table
+
+pytestmark = pytest.mark.e2e
+
+FUZZ_P99_MARGIN_US = 1000.0
+BASELINE_S = 5.0
+EXCHANGE_TIMEOUT_S = 10.0
+CODES = {value for name, value in vars(jsonrpc).items()
+         if name.isupper() and isinstance(value, int) and -32768 <= value <= -32000}
+
+TABLE = {m.name: m for m in method_table(docs.daemon_tables())}
+WALK_NAMES = [p.name for p in TABLE["walk.set"].params]
+FIELDS = list(next(p.choices for p in TABLE["telemetry.subscribe"].params if p.name == "fields"))
+MECHANISMS = list(next(p.choices for p in TABLE["regulation.set"].params
+                       if p.name == "mechanism"))
+PRESETS = list(TABLE["gait.preset"].params[0].choices)
+
+JSON = st.recursive(
+    st.none() | st.booleans() | st.integers(-2**70, 2**70)
+    | st.floats(allow_nan=False, allow_infinity=False) | st.text(max_size=16),
+    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=8), inner,
+                                                                 max_size=4),
+    max_leaves=12)
+# Values no walk.set or regulation parameter accepts (the widest range is 1 .. 10000).
+BAD_VALUE = (st.floats(min_value=1e6, max_value=1e300) | st.floats(min_value=-1e300, max_value=-1e6)
+             | st.none() | st.booleans() | st.text(max_size=8)
+             | st.lists(st.integers(), max_size=3))
+PARAMS: dict[str, st.SearchStrategy[Any]] = {
+    "status": st.dictionaries(st.text(max_size=6), JSON, max_size=2),
+    "walk.start": st.dictionaries(st.text(max_size=6), JSON, max_size=2),
+    "walk.set": st.dictionaries(st.sampled_from(WALK_NAMES) | st.text(max_size=12), BAD_VALUE,
+                                max_size=4),
+    "gait.preset": st.fixed_dictionaries({}, optional={"name": st.sampled_from(PRESETS) | JSON}),
+    "head.set": st.dictionaries(st.sampled_from(["pan", "tilt"]) | st.text(max_size=5), JSON,
+                                max_size=3),
+    "regulation.set": st.fixed_dictionaries({}, optional={
+        "enabled": st.booleans() | JSON, "mechanism": st.sampled_from(MECHANISMS) | JSON,
+        "tau_adv": BAD_VALUE, "load_hysteresis": BAD_VALUE}),
+    "calibration.reload": st.dictionaries(st.text(max_size=6), JSON, max_size=1),
+    "telemetry.subscribe": st.fixed_dictionaries({}, optional={
+        "fields": st.lists(st.sampled_from(FIELDS) | st.text(max_size=8), max_size=5) | JSON,
+        "rate": JSON | st.floats(0.1, 50.0)}),
+    "telemetry.unsubscribe": st.fixed_dictionaries({}, optional={"subscription": JSON}),
+}
+assert set(PARAMS) < set(TABLE), "fuzzed methods that the daemon does not have"
+
+
+def _mutations(name: str) -> st.SearchStrategy[str]:
+    """A method name with one character changed, inserted or dropped."""
+    return st.integers(0, len(name)).flatmap(lambda k: st.sampled_from([
+        name[:k] + "x" + name[k + 1:], name[:k] + "." + name[k:], name[:k] + name[k + 1:]]))
+
+
+METHOD_NAMES = (st.sampled_from(sorted(TABLE)).flatmap(_mutations) | st.text(max_size=24)
+                | st.sampled_from(["", ".", "rpc.discover", "walk", "Status", "estop "]))
+IDS = st.integers(-2**40, 2**40) | st.text(max_size=8) | st.none() | JSON
+
+
+@st.composite
+def requests(draw: st.DrawFn) -> Any:
+    """A request object: to a real (safe) method with fuzzed params, or to a wrong name."""
+    if draw(st.booleans()):
+        method = draw(st.sampled_from(sorted(PARAMS)))
+        params: Any = draw(PARAMS[method] | st.just(None) | st.lists(JSON, max_size=3))
+    else:
+        method = draw(METHOD_NAMES | JSON)
+        params = draw(JSON)
+    message: dict[str, Any] = {"jsonrpc": draw(st.sampled_from(["2.0"] * 6 + ["1.0", 2.0]))}
+    message["method"] = method
+    if params is not None:
+        message["params"] = params
+    if draw(st.integers(0, 4)):      # mostly with an id: those must be answered
+        message["id"] = draw(IDS)
+    if not draw(st.integers(0, 15)):
+        message[draw(st.text(max_size=6))] = draw(JSON)
+    return message
+
+
+def _line(value: Any) -> bytes:
+    return json.dumps(value).encode() + b"\n"
+
+
+LINES = st.one_of(
+    requests().map(_line),
+    st.lists(requests(), min_size=0, max_size=40).map(_line),        # batches, some too big
+    JSON.map(_line),
+    st.binary(max_size=300).map(lambda b: b + b"\n"),
+    st.sampled_from([b"[" * 5000 + b"\n",                              # nested too deeply
+                     b'{"jsonrpc": "2.0", "method": "status", "id": 1, "pad": "'
+                     + b"x" * 70_000 + b'"}\n',                        # over the line cap
+                     b"\n\n   \n", b"\x00" * 64 + b"\n"]),
+)
+SESSIONS = st.tuples(st.lists(LINES, min_size=1, max_size=8),
+                     st.one_of(st.just(b""), requests().map(lambda r: _line(r)[:-1]).flatmap(
+                         lambda line: st.integers(0, len(line)).map(lambda k: line[:k]))),
+                     st.integers(1, 4096))
+
+
+def valid_message(message: Any) -> bool:
+    """Whether one decoded line is a JSON-RPC 2.0 response, batch of responses or notification."""
+    if isinstance(message, list):
+        return bool(message) and all(isinstance(m, dict) and "method" not in m
+                                     and valid_message(m) for m in message)
+    if not isinstance(message, dict) or message.get("jsonrpc") != "2.0":
+        return False
+    if "method" in message:
+        return message["method"] in ("hello", "telemetry") and isinstance(message["params"],
+                                                                          dict)
+    if "error" in message:
+        error = message["error"]
+        return (set(message) == {"jsonrpc", "error", "id"} and error["code"] in CODES
+                and isinstance(error["message"], str) and error["message"] != "")
+    return set(message) == {"jsonrpc", "result", "id"}
+
+
+def exchange(path: str, payload: bytes, chunk: int) -> list[Any]:
+    """One client session: send `payload` in chunks while reading, hang up, read to the end."""
+    sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    sock.connect(path)
+    sock.setblocking(False)
+    selector = selectors.DefaultSelector()
+    selector.register(sock, selectors.EVENT_READ | selectors.EVENT_WRITE)
+    received = bytearray()
+    sent = 0
+    deadline = time.monotonic() + EXCHANGE_TIMEOUT_S
+    try:
+        while True:
+            left = deadline - time.monotonic()
+            assert left > 0, f"the daemon did not finish the session in {EXCHANGE_TIMEOUT_S} s"
+            for _, mask in selector.select(left):
+                if mask & selectors.EVENT_WRITE:
+                    try:
+                        sent += sock.send(payload[sent:sent + chunk])
+                    except BlockingIOError:
+                        pass
+                    except (BrokenPipeError, ConnectionResetError):
+                        sent = len(payload)     # refused or dropped: the daemon hung up on us
+                    if sent >= len(payload):
+                        try:
+                            sock.shutdown(socket.SHUT_WR)
+                        except OSError:
+                            pass
+                        selector.modify(sock, selectors.EVENT_READ)
+                if mask & selectors.EVENT_READ:
+                    try:
+                        data = sock.recv(65536)
+                    except BlockingIOError:
+                        continue
+                    except ConnectionResetError:
+                        data = b""
+                    if not data:
+                        return [json.loads(line) for line in received.split(b"\n")[:-1]]
+                    received += data
+    finally:
+        selector.close()
+        sock.close()
+
+
+def lateness_us(records: np.ndarray) -> dict[str, float]:
+    late = records["lateness_us"].astype(float)
+    return {"p50": float(np.percentile(late, 50)), "p99": float(np.percentile(late, 99)),
+            "max": float(late.max()), "cycles": float(len(late))}
+
+
+def test_random_messages_leave_it_answering_walking_and_on_time(daemon: RunningDaemon) -> None:
+    control = daemon.client()
+    settle_idle(control)
+    control.call("walk.start")
+    # the baseline: plain walking, recorded in this run just before the fuzz
+    base_from = control.call("status")["cycles"] + 125
+    base_to = base_from + round(BASELINE_S * 125)
+    wait_for(lambda: control.call("status")["cycles"] >= base_to, BASELINE_S + 10.0,
+             "the baseline window")
+    sessions = 0
+
+    @settings(max_examples=200, deadline=None, database=None,
+              suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,
+                                     HealthCheck.filter_too_much])
+    @given(SESSIONS)
+    def session(case: tuple[list[bytes], bytes, int]) -> None:
+        nonlocal sessions
+        lines, half, chunk = case
+        replies = exchange(daemon.socket, b"".join(lines) + half, chunk)
+        sessions += 1
+        assert replies, "not even a hello"
+        assert replies[0].get("method") == "hello" or (
+            replies[0].get("error", {}).get("code") == jsonrpc.TOO_MANY_CLIENTS), replies[0]
+        bad = [r for r in replies if not valid_message(r)]
+        assert not bad, bad[:3]
+        status = control.call("status")
+        assert status["walking"] and status["mode"] == "walk", status
+
+    fuzz_from = control.call("status")["cycles"]
+    session()
+    fuzz_to = control.call("status")["cycles"]
+    records = daemon.records_through(fuzz_to)
+    baseline = lateness_us(between(records, base_from, base_to))
+    fuzzed = between(records, fuzz_from, fuzz_to)
+    during = lateness_us(fuzzed)
+    print(f"\nfuzz: {sessions} sessions over {during['cycles'] / 125:.1f} s; loop lateness µs "
+          f"baseline p50 {baseline['p50']:.0f} p99 {baseline['p99']:.0f} max {baseline['max']:.0f}"
+          f" | fuzz p50 {during['p50']:.0f} p99 {during['p99']:.0f} max {during['max']:.0f}")
+    assert sessions >= 200
+    # kept walking all along: every cycle walking, both phases moving on in every 2 s (phase
+    # regulation holds a phase until its foot lands or unloads, so a single second may not)
+    assert fuzzed["walking"].all() and (fuzzed["mode"] == MODE_CODE["walk"]).all()
+    phases = np.unwrap(fuzzed["phase"].astype(float), axis=0)
+    starts = np.arange(0, len(phases) - 250, 250)
+    advance = phases[starts + 250] - phases[starts]
+    assert len(starts) and (advance > 2.0).all(), advance.min(axis=0)
+    assert during["p99"] - baseline["p99"] <= FUZZ_P99_MARGIN_US, (baseline, during)
+    assert control.call("status")["ready"]
