@@ -237,9 +237,11 @@ class Bus:
             port = self.port
             try:
                 port.reset_input_buffer()
+                self._write(frame)
+                # The deadline runs from when the frame was handed over, so being preempted
+                # between computing it and writing cannot eat the reply's time.
                 start = time.monotonic()
                 deadline = self._deadline(start, len(frame), expected, 1)
-                self._write(frame)
                 port.timeout = max(0.0, deadline - time.monotonic())
                 buf = port.read(expected)
                 self.totals.rx_bytes += len(buf)
@@ -399,9 +401,9 @@ class Bus:
             port = self.port
             try:
                 port.reset_input_buffer()
+                self._write(request.frame)
                 start = time.monotonic()
                 deadline = self._deadline(start, len(request.frame), total, len(request.ids))
-                self._write(request.frame)
                 self._settle(port, deadline)
                 buf = port.read(total)
                 self.totals.rx_bytes += len(buf)
