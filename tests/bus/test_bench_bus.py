@@ -2,6 +2,8 @@
 
 import argparse
 
+import pytest
+
 from darwind.bench import bus as bench
 
 
@@ -11,6 +13,7 @@ def figures(**overrides) -> dict[str, dict]:
 
 
 def test_every_figure_is_reported_and_the_wire_count_is_the_minimum():
+    pytest.importorskip("dynamixel_sdk")  # the [test] extra; the robot's Debian root has none
     got = figures()
     for name in ("darwind.sync_write_us", "darwind.bulk_read_us", "darwind.cycle_us",
                  "sdk.sync_write_us", "sdk.bulk_read_us", "sdk.cycle_us", "ratio.cycle"):
@@ -24,6 +27,7 @@ def test_every_figure_is_reported_and_the_wire_count_is_the_minimum():
 
 
 def test_both_sides_extract_the_same_values():
+    pytest.importorskip("dynamixel_sdk")
     packets = bench.status_packets()
     port = bench.MemoryPort(packets)
     _, bulk_read = bench._darwind_side(port)
