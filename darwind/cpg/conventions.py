@@ -25,7 +25,7 @@ axes are the robot's: x forward, y to its left, z up. This is DESIGN.md's joint 
   ankle_pitch = hip_pitch + knee. With the seed's offsets (-25, 40, 20) that leaves the trunk
   leaning 5 deg forward over flat feet.
 - ``ankle_roll``: mirrored like hip roll, in the same rotational sense as hip roll on that leg: +
-  lifts the sole's outer edge (inversion). The sole's roll relative to the pelvis is
+  lifts the sole's outer edge (eversion). The sole's roll relative to the pelvis is
   hip_roll + ankle_roll, so it stays parallel when ankle_roll = -hip_roll.
 
 The parallel-foot rule the primitives use (``parallel_feet: true`` in primitives.yaml) follows:
