@@ -233,7 +233,7 @@ class Loop:
         """One cycle: read, think, write, publish."""
         cpu0 = time.thread_time()
         frame = self.body.decode(self.bus.bulk_read(self.body.request))
-        for pending in self.inbox.drain():
+        for pending in (self.inbox.drain() if len(self.inbox) else ()):
             try:
                 pending.resolve(pending.command(self))
             except Exception as exc:  # a bad command fails alone; the loop goes on
@@ -283,7 +283,8 @@ class Loop:
     def _supervise(self, frame: Any) -> None:
         """Faults from this cycle's sensor frame, and the reactions DESIGN.md's Reliability asks."""
         limit = self.config.stale_cycles
-        stale = [d for d, age in frame.age.items() if age > limit]
+        stale = ([d for d, age in frame.age.items() if age > limit]
+                 if max(frame.age.values()) > limit else None)
         if stale:
             self._fault("stale_device", "no answer for more than "
                         f"{limit} cycles from device(s) {', '.join(map(str, sorted(stale)))}")
@@ -464,22 +465,18 @@ class Loop:
         v[SLOTS["target"]] = _pad20(self.targets, self.body.ids)
         v[SLOTS["measured"]] = _pad20(frame.measured, self.body.ids)
         v[SLOTS["stale"].start] = frame.stale_mask
-        cells = []
-        loads = []
-        cop = []
-        for foot in frame.feet:
+        fsr, load, cop = _FSR, _LOAD, _COP
+        for k, foot in enumerate(frame.feet):  # written in place: no lists built per cycle
             if foot is None:
-                cells += (0.0, 0.0, 0.0, 0.0)
-                loads.append(0.0)
-                cop += (math.nan, math.nan)
+                v[fsr + 4 * k:fsr + 4 * k + 4] = _NO_CELLS
+                v[load + k] = 0.0
+                v[cop + 2 * k] = v[cop + 2 * k + 1] = math.nan
             else:
-                cells += foot.cells_n
-                loads.append(foot.total_n)
-                cop += (math.nan if foot.cop_x_mm is None else foot.cop_x_mm,
-                        math.nan if foot.cop_y_mm is None else foot.cop_y_mm)
-        v[SLOTS["fsr"]] = cells
-        v[SLOTS["load"]] = loads
-        v[SLOTS["cop"]] = cop
+                v[fsr + 4 * k:fsr + 4 * k + 4] = foot.cells_n
+                v[load + k] = foot.total_n
+                x, y = foot.cop_x_mm, foot.cop_y_mm
+                v[cop + 2 * k] = math.nan if x is None else x
+                v[cop + 2 * k + 1] = math.nan if y is None else y
         imu = frame.cm730
         if imu is not None:
             v[SLOTS["gyro"]] = (imu.gyro_x_dps, imu.gyro_y_dps, imu.gyro_z_dps)
@@ -640,6 +637,9 @@ class Loop:
         self.enter_safe("estop")
         return {"mode": "safe", "safe_state": self.config.safe_state}
 
+
+_FSR, _LOAD, _COP = SLOTS["fsr"].start, SLOTS["load"].start, SLOTS["cop"].start
+_NO_CELLS = (0.0, 0.0, 0.0, 0.0)
 
 _WALK_BLOCKERS = FAULT_BITS["fall"] | FAULT_BITS["stale_device"] | FAULT_BITS["servo_error"] \
     | FAULT_BITS["estop"]
