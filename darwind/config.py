@@ -1,10 +1,17 @@
 """The daemon's configuration: one declared schema, built-in defaults, strict checks.
 
-`darwind run --config FILE` merges FILE over these defaults; every key is checked like the
-calibration (darwind.robot.calibration's schema machinery): unknown keys get a "did you mean",
-values their range, and each error names the file, the line, the key and the allowed range.
+`darwind run --config FILE` merges FILE over these defaults; every key is checked as the
+calibration's are (darwind.settings): unknown keys get a "did you mean", values their range, and
+each error names the file, the line, the key and the allowed range.
 Calibration is per robot (offsets, sensors); this file is how the daemon behaves (loop, safety,
 gait, socket) and is usually the same on every robot of a lab.
+
+The built-in values are darwind/daemon.yaml's, the only place they are written, with the reason
+for each beside it: the file people read and copy, loaded under every configuration as the
+calibration's default.yaml is. The schema below says what each key may be; the records the
+loop and the behaviours take (LoopConfig, FallThresholds, HeadConfig, BallFollowConfig) have no
+defaults of their own for these keys, so `load_config().loop_config` is how code and tests get
+the daemon's.
 """
 
 from __future__ import annotations
@@ -12,28 +19,35 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Mapping
 
 from darwind.behaviour.ball_follow import BallFollowConfig
+from darwind.behaviour.battery import BatteryConfig
+from darwind.behaviour.buttons import ButtonConfig
 from darwind.behaviour.fall import FallThresholds
+from darwind.behaviour.leds import PANEL_PATTERNS, LedConfig
 from darwind.cpg.params import preset_names
-from darwind.loop import LoopConfig
+from darwind.loop import USER_MODES, LoopConfig
 from darwind.behaviour.head import HeadConfig
 from darwind.startup import ServoSetup
-from darwind.robot.calibration import (CalibrationError, Cells, Choice, IntList, Number, Record,
-                                       _key, load_tree)
 from darwind.feet import FEET_SETTINGS
 from darwind.robot.joints import BY_NAME
+from darwind.settings import files
+from darwind.settings.keys import Key
+from darwind.settings.tree import (Cells, Choice, IntList, Items, Number, Record, SettingsError,
+                                   Value, setting)
 
 
-class ConfigError(CalibrationError):
+class ConfigError(SettingsError):
     """A daemon configuration file that does not follow the schema; lists every problem."""
 
-    def __str__(self) -> str:
-        return "bad configuration:\n  " + "\n  ".join(map(str, self.problems))
+    what = "configuration"
 
 
-@dataclass(frozen=True)
+FLAG = Value(Key("", bool))
+COLOUR = Cells(Number(int, 0, 255), 3)
+
+
 class OffChoice(Choice):
     """A Choice with "off" among its options, taken as YAML reads a bare ``off``: false."""
 
@@ -43,61 +57,80 @@ class OffChoice(Choice):
 
 @dataclass(frozen=True, slots=True)
 class BusSection:
-    latency_ms: float = _key(Number(float, 0.0, 50.0, "ms"), "USB margin added to every "
-                             "reply deadline with the FTDI latency timer at 1 ms (3 ms is ample); "
-                             "a longer timer found on the port is added on top")
-    device_delay_us: float = _key(Number(float, 0.0, 1000.0, "us"), "per reply: a device's "
-                                  "Return Delay Time (0 after start-up) plus its turnaround")
-    boot_wait_s: float = _key(Number(float, 0.0, 5.0, "s"), "wait after DXL power on")
+    latency_ms: float = setting(Number(float, 0.0, 50.0, "ms"), "USB margin added to every "
+                                "reply deadline with the FTDI latency timer at 1 ms (3 ms is "
+                                "ample); a longer timer found on the port is added on top")
+    device_delay_us: float = setting(Number(float, 0.0, 1000.0, "us"), "per reply: a device's "
+                                     "Return Delay Time (0 after start-up) plus its turnaround")
+    boot_wait_s: float = setting(Number(float, 0.0, 5.0, "s"), "wait after DXL power on")
 
 
 @dataclass(frozen=True, slots=True)
 class LoopSection:
-    rate_hz: float = _key(Number(float, 25.0, 250.0, "Hz"), "control rate (ROBOTIS: 125)")
-    realtime_priority: int = _key(Number(int, 0, 99), "SCHED_FIFO priority, 0 = do not ask")
-    stale_cycles: int = _key(Number(int, 1, 250, "cycles"), "a device silent longer than this "
-                             "stops the walk")
+    rate_hz: float = setting(Number(float, 25.0, 250.0, "Hz"), "control rate (ROBOTIS: 125)")
+    realtime_priority: int = setting(Number(int, 0, 99), "SCHED_FIFO priority, 0 = do not ask")
+    stale_cycles: int = setting(Number(int, 1, 250, "cycles"), "a device silent longer than this "
+                                "stops the walk")
 
 
 @dataclass(frozen=True, slots=True)
 class StartupSection:
-    move_s: float = _key(Number(float, 2.0, 30.0, "s"), "slow move to the standing posture")
-    max_joint_speed_dps: float = _key(Number(float, 5.0, 360.0, "deg/s"), "and no joint "
-                                      "faster than this on the way")
-    p_gain: int = _key(Number(int, 1, 254), "servo P gain of the legs and head while "
-                       "standing and walking (ROBOTIS: 32)")
-    arm_p_gain: int = _key(Number(int, 1, 254), "servo P gain of the arms (ROBOTIS Walking: 8, "
-                           "so that a fall does not strip their gears)")
-    i_gain: int = _key(Number(int, 0, 254), "servo I gain of every joint (ROBOTIS: 0)")
-    d_gain: int = _key(Number(int, 0, 254), "servo D gain of every joint (ROBOTIS: 0)")
-    torque_limit: int = _key(Number(int, 1, 1023), "Torque Limit of every servo, 1023 = 100 % "
-                             "(a servo powers up with its Max Torque, 1023 from the factory)")
-    moving_speed: int = _key(Number(int, 0, 1023), "Moving Speed of every servo, 0 = no limit "
-                             "(ROBOTIS MotionManager writes 0); the start-up move is slow anyway")
+    move_s: float = setting(Number(float, 2.0, 30.0, "s"), "slow move to the standing posture")
+    max_joint_speed_dps: float = setting(Number(float, 5.0, 360.0, "deg/s"), "and no joint "
+                                         "faster than this on the way")
+    p_gain: int = setting(Number(int, 1, 254), "servo P gain of the legs and head while "
+                          "standing and walking (ROBOTIS: 32)")
+    arm_p_gain: int = setting(Number(int, 1, 254), "servo P gain of the arms (ROBOTIS Walking: 8, "
+                              "so that a fall does not strip their gears)")
+    i_gain: int = setting(Number(int, 0, 254), "servo I gain of every joint (ROBOTIS: 0)")
+    d_gain: int = setting(Number(int, 0, 254), "servo D gain of every joint (ROBOTIS: 0)")
+    torque_limit: int = setting(Number(int, 1, 1023), "Torque Limit of every servo, 1023 = 100 % "
+                                "(a servo powers up with its Max Torque, 1023 from the factory)")
+    moving_speed: int = setting(Number(int, 0, 1023), "Moving Speed of every servo, 0 = no "
+                                "limit (ROBOTIS MotionManager writes 0); the start-up move is "
+                                "slow anyway")
 
 
 @dataclass(frozen=True, slots=True)
 class GaitSection:
-    preset: str = _key(Choice(tuple(preset_names())), "CPG parameter table at start-up")
+    preset: str = setting(Choice(tuple(preset_names())), "CPG parameter table at start-up")
 
 
 @dataclass(frozen=True, slots=True)
 class SafetySection:
-    safe_state: str = _key(Choice(("crouch", "torque_off")), "after a fall, an estop or a "
-                           "fatal fault")
-    safe_move_s: float = _key(Number(float, 0.1, 5.0, "s"), "time to reach the crouch (not "
-                              "speed-limited: after a fall it must not wait)")
-    shutdown_timeout_s: float = _key(Number(float, 0.5, 30.0, "s"), "SIGTERM: longest wait "
-                                     "for the walk to ramp down")
-    fall_forward_g: float = _key(Number(float, -1.5, 0.0, "g"), "mean accel Y below this: "
-                                 "fallen forward (ROBOTIS: 390 counts = -0.953 g)")
-    fall_backward_g: float = _key(Number(float, 0.0, 1.5, "g"), "mean accel Y above this: "
-                                  "fallen backward (ROBOTIS: 580 counts = 0.531 g)")
-    fall_side_g: float = _key(Number(float, 0.2, 1.5, "g"), "|mean accel X| above this: "
-                              "fallen sideways")
-    fall_window_cycles: int = _key(Number(int, 1, 30, "cycles"), "samples averaged (the "
-                                   "framework's 30 would take 240 ms alone)")
-    low_voltage_v: float = _key(Number(float, 6.0, 16.0, "V"), "battery below this is reported")
+    safe_state: str = setting(Choice(("crouch", "torque_off")), "after a fall, an estop or a "
+                              "fatal fault")
+    safe_move_s: float = setting(Number(float, 0.1, 5.0, "s"), "time to reach the crouch (not "
+                                 "speed-limited: after a fall it must not wait)")
+    shutdown_timeout_s: float = setting(Number(float, 0.5, 30.0, "s"), "SIGTERM: longest wait "
+                                        "for the walk to ramp down")
+    fall_forward_g: float = setting(Number(float, -1.5, 0.0, "g"), "mean accel Y below this: "
+                                    "fallen forward (ROBOTIS: 390 counts = -0.953 g)")
+    fall_backward_g: float = setting(Number(float, 0.0, 1.5, "g"), "mean accel Y above this: "
+                                     "fallen backward (ROBOTIS: 580 counts = 0.531 g)")
+    fall_side_g: float = setting(Number(float, 0.2, 1.5, "g"), "|mean accel X| above this: "
+                                 "fallen sideways")
+    fall_window_cycles: int = setting(Number(int, 1, 30, "cycles"), "samples averaged (the "
+                                      "framework's 30 would take 240 ms alone)")
+    low_voltage_v: float = setting(Number(float, 6.0, 16.0, "V"), "battery below this is reported")
+    battery_cutoff_v: float = setting(Number(float, 0.0, 16.0, "V"), "battery under this for "
+                                      "battery_cutoff_hold_s: the walk finishes its step, the "
+                                      "robot crouches, torque off, and no walk until it clears "
+                                      "(0 = no cut-off)")
+    battery_cutoff_hold_s: float = setting(Number(float, 0.0, 60.0, "s"), "how long the "
+                                           "battery must stay under the cut-off (a walking dip "
+                                           "does not)")
+    battery_resume_v: float = setting(Number(float, 6.0, 16.0, "V"), "the cut-off clears once "
+                                      "the supply reads this (a charged battery, the 12 V "
+                                      "supply); a spent LiPo recovering at rest does not")
+
+    def problems(self) -> list[tuple[tuple[str, ...], str]]:
+        """Cross-key rule: the cut-off clears above where it trips."""
+        if self.battery_cutoff_v and not self.battery_cutoff_v < self.battery_resume_v:
+            return [(("battery_resume_v", "battery_cutoff_v"), f"battery_resume_v "
+                     f"{self.battery_resume_v} must be above battery_cutoff_v "
+                     f"{self.battery_cutoff_v} (or battery_cutoff_v 0: no cut-off)")]
+        return []
 
 
 _PAN, _TILT = BY_NAME["head_pan"], BY_NAME["head_tilt"]
@@ -105,14 +138,14 @@ _PAN, _TILT = BY_NAME["head_pan"], BY_NAME["head_tilt"]
 
 @dataclass(frozen=True, slots=True)
 class HeadSection:
-    pan_limits_deg: tuple = _key(Cells(Number(float, _PAN.min_deg, _PAN.max_deg, "deg"), 2),
-                                 "head pan range (right, left), + = left (ROBOTIS [Head "
-                                 "Pan/Tilt] right_limit, left_limit)")
-    tilt_limits_deg: tuple = _key(Cells(Number(float, _TILT.min_deg, _TILT.max_deg, "deg"), 2),
-                                  "head tilt range (bottom, top), + = up (bottom_limit, "
-                                  "top_limit)")
-    home_deg: tuple = _key(Cells(Number(float, _PAN.min_deg, _PAN.max_deg, "deg"), 2),
-                           "where the head rests (pan, tilt) (pan_home, tilt_home)")
+    pan_limits_deg: tuple = setting(Cells(Number(float, _PAN.min_deg, _PAN.max_deg, "deg"), 2),
+                                    "head pan range (right, left), + = left (ROBOTIS [Head "
+                                    "Pan/Tilt] right_limit, left_limit)")
+    tilt_limits_deg: tuple = setting(Cells(Number(float, _TILT.min_deg, _TILT.max_deg, "deg"), 2),
+                                     "head tilt range (bottom, top), + = up (bottom_limit, "
+                                     "top_limit)")
+    home_deg: tuple = setting(Cells(Number(float, _PAN.min_deg, _PAN.max_deg, "deg"), 2),
+                              "where the head rests (pan, tilt) (pan_home, tilt_home)")
 
     def problems(self) -> list[tuple[tuple[str, ...], str]]:
         """Cross-key rules: each range open, home inside both."""
@@ -132,49 +165,92 @@ class HeadSection:
 
 @dataclass(frozen=True, slots=True)
 class BallFollowSection:
-    compass_horizon: float = _key(Number(float, -20.0, 20.0, "deg"), "A_compass with the gaze "
-                                  "at the horizon (seed: 12)")
-    compass_feet: float = _key(Number(float, -20.0, 20.0, "deg"), "A_compass with the gaze at "
-                               "the feet (seed: 0)")
-    compass_min: float = _key(Number(float, -20.0, 20.0, "deg"), "A_compass at least this while "
-                              "following, until the ball is at the feet (between compass_feet "
-                              "and compass_horizon)")
-    arrive_below_deg: float = _key(Number(float, -23.0, 0.0, "deg"), "the ball this far below "
-                                   "the image centre with the head at its lowest tilt is at the "
-                                   "feet: the walk stops (ROBOTIS: -5)")
-    turn_full: float = _key(Number(float, 0.0, 30.0, "deg"), "A_turn at pan = pan_full_deg "
-                            "(seed: 15)")
-    pan_full_deg: float = _key(Number(float, 10.0, 120.0, "deg"), "head pan for turn_full "
-                               "(seed: 90)")
-    lost_frames: int = _key(Number(int, 0, 300, "frames"), "ball missing this long stops "
-                            "the walk")
+    compass_horizon: float = setting(Number(float, -20.0, 20.0, "deg"), "A_compass with the gaze "
+                                     "at the horizon (seed: 12)")
+    compass_feet: float = setting(Number(float, -20.0, 20.0, "deg"), "A_compass with the gaze at "
+                                  "the feet (seed: 0)")
+    compass_min: float = setting(Number(float, -20.0, 20.0, "deg"), "A_compass at least this "
+                                 "while following, until the ball is at the feet (between "
+                                 "compass_feet and compass_horizon)")
+    arrive_below_deg: float = setting(Number(float, -23.0, 0.0, "deg"), "the ball this far "
+                                      "below the image centre with the head at its lowest tilt "
+                                      "is at the feet: the walk stops (ROBOTIS: -5)")
+    turn_full: float = setting(Number(float, 0.0, 30.0, "deg"), "A_turn at pan = pan_full_deg "
+                               "(seed: 15)")
+    pan_full_deg: float = setting(Number(float, 10.0, 120.0, "deg"), "head pan for turn_full "
+                                  "(seed: 90)")
+    lost_frames: int = setting(Number(int, 0, 300, "frames"), "ball missing this long stops "
+                               "the walk")
+
+
+@dataclass(frozen=True, slots=True)
+class ButtonsSection:
+    enabled: bool = setting(FLAG, "the CM-730's MODE and START buttons drive the robot (false: "
+                            "they are ignored)")
+    debounce_s: float = setting(Number(float, 0.0, 0.5, "s"), "a button's contact must hold "
+                                "this long to count")
+    long_press_s: float = setting(Number(float, 0.5, 10.0, "s"), "START held this long: the "
+                                  "safe state, like estop")
+    modes: tuple = setting(Items(Choice(USER_MODES), 1, len(PANEL_PATTERNS)), "what MODE "
+                           "cycles through, the first selected at start-up and after a stop; "
+                           "START starts or stops the one selected")
+
+    def problems(self) -> list[tuple[tuple[str, ...], str]]:
+        """Cross-key rules: a long press is longer than the debounce, each mode listed once."""
+        out = []
+        if not self.debounce_s < self.long_press_s:
+            out.append((("debounce_s", "long_press_s"), f"debounce_s {self.debounce_s} must be "
+                        f"below long_press_s {self.long_press_s}"))
+        twice = sorted({m for m in self.modes if self.modes.count(m) > 1})
+        if twice:
+            out.append((("modes",), f"modes {list(self.modes)} list {', '.join(twice)} more "
+                        "than once"))
+        return out
+
+
+@dataclass(frozen=True, slots=True)
+class LedsSection:
+    enabled: bool = setting(FLAG, "the daemon sets the CM-730's LEDs: the back panel shows the "
+                            "selected mode, the eyes the state, the head whether the ball is "
+                            "seen (false: never written)")
+    ready: tuple = setting(COLOUR, "eye colour (red, green, blue; 0..255) standing ready; "
+                           "blinking while standing up")
+    walking: tuple = setting(COLOUR, "eye colour while walking")
+    fault: tuple = setting(COLOUR, "eye colour while a fault is active (low battery, a silent "
+                           "device, the camera lost, ...)")
+    safe: tuple = setting(COLOUR, "eye colour in the safe state; blinking under the battery "
+                          "cut-off")
+    ball: tuple = setting(COLOUR, "head colour while vision sees the ball")
 
 
 @dataclass(frozen=True, slots=True)
 class SocketSection:
-    allow_uids: tuple = _key(IntList(0, 2**32 - 2), "user IDs allowed besides root and the "
-                             "daemon's own user")
-    allow_gids: tuple = _key(IntList(0, 2**32 - 2), "group IDs allowed (empty: the daemon's "
-                             "own group, i.e. the service's)")
-    max_clients: int = _key(Number(int, 1, 64), "connections at once")
-    rate: float = _key(Number(float, 1.0, 1000.0, "req/s"), "requests per second per client")
+    allow_uids: tuple = setting(IntList(0, 2**32 - 2), "user IDs allowed besides root and the "
+                                "daemon's own user")
+    allow_gids: tuple = setting(IntList(0, 2**32 - 2), "group IDs allowed (empty: the daemon's "
+                                "own group, i.e. the service's)")
+    max_clients: int = setting(Number(int, 1, 64), "connections at once")
+    rate: float = setting(Number(float, 1.0, 1000.0, "req/s"), "requests per second per client")
 
 
 @dataclass(frozen=True, slots=True)
 class DaemonConfig:
     """Everything about how the daemon runs. Each field is one section of the YAML file."""
 
-    feet: str = _key(OffChoice(FEET_SETTINGS), "foot pressure boards (IDs 112, 111): optional = "
-                     "used when both answer, else the walk runs open loop (phase regulation "
-                     "off); required = start-up fails without them; off = never read")
-    bus: BusSection = _key(Record(BusSection), "serial bus timing")
-    loop: LoopSection = _key(Record(LoopSection), "the real-time loop")
-    startup: StartupSection = _key(Record(StartupSection), "start-up")
-    gait: GaitSection = _key(Record(GaitSection), "walking")
-    safety: SafetySection = _key(Record(SafetySection), "safe state and fault thresholds")
-    head: HeadSection = _key(Record(HeadSection), "head range and home")
-    ball_follow: BallFollowSection = _key(Record(BallFollowSection), "ball following")
-    socket: SocketSection = _key(Record(SocketSection), "command socket")
+    feet: str = setting(OffChoice(FEET_SETTINGS), "foot pressure boards (IDs 112, 111): "
+                        "optional = used when both answer, else the walk runs open loop (phase "
+                        "regulation off); required = start-up fails without them; off = never "
+                        "read")
+    bus: BusSection = setting(Record(BusSection), "serial bus timing")
+    loop: LoopSection = setting(Record(LoopSection), "the real-time loop")
+    startup: StartupSection = setting(Record(StartupSection), "start-up")
+    gait: GaitSection = setting(Record(GaitSection), "walking")
+    safety: SafetySection = setting(Record(SafetySection), "safe state and fault thresholds")
+    head: HeadSection = setting(Record(HeadSection), "head range and home")
+    ball_follow: BallFollowSection = setting(Record(BallFollowSection), "ball following")
+    buttons: ButtonsSection = setting(Record(ButtonsSection), "the CM-730's buttons")
+    leds: LedsSection = setting(Record(LedsSection), "the CM-730's LEDs")
+    socket: SocketSection = setting(Record(SocketSection), "command socket")
 
     @property
     def bus_latency_s(self) -> float:
@@ -220,7 +296,6 @@ class DaemonConfig:
             max_joint_speed_dps=self.startup.max_joint_speed_dps,
             stale_cycles=self.loop.stale_cycles, safe_state=s.safe_state,
             safe_move_s=s.safe_move_s, shutdown_timeout_s=s.shutdown_timeout_s,
-            low_voltage_v=s.low_voltage_v,
             fall=FallThresholds(s.fall_forward_g, s.fall_backward_g, s.fall_side_g,
                                 s.fall_window_cycles),
             head=HeadConfig(pan_limits_deg=self.head.pan_limits_deg,
@@ -234,7 +309,13 @@ class DaemonConfig:
                                          tilt_feet_deg=self.head.tilt_limits_deg[0],
                                          turn_full=b.turn_full,
                                          pan_full_deg=b.pan_full_deg, turn_max=b.turn_full,
-                                         lost_frames=b.lost_frames))
+                                         lost_frames=b.lost_frames),
+            buttons=ButtonConfig(self.buttons.enabled, self.buttons.debounce_s,
+                                 self.buttons.long_press_s, self.buttons.modes),
+            leds=LedConfig(*(getattr(self.leds, name) for name in (
+                "enabled", "ready", "walking", "fault", "safe", "ball"))),
+            battery=BatteryConfig(s.low_voltage_v, s.battery_cutoff_v, s.battery_cutoff_hold_s,
+                                  s.battery_resume_v))
 
 
 DEFAULT_PATH = Path(__file__).resolve().parent / "daemon.yaml"
@@ -244,8 +325,12 @@ SCHEMA = Record(DaemonConfig)
 def load_config(path: str | os.PathLike | None = None,
                 default: str | os.PathLike = DEFAULT_PATH) -> DaemonConfig:
     """The built-in defaults with the file at `path` (if any) merged over them."""
-    try:
-        return load_tree(SCHEMA, [default] + ([path] if path is not None else []))
-    except CalibrationError as exc:
-        raise ConfigError(list(exc.problems)) from None
+    return files.load_tree(SCHEMA, [default] + ([path] if path is not None else []), ConfigError)
+
+
+def write_overrides(path: str | os.PathLike, updates: Mapping[str, Any],
+                    default: str | os.PathLike = DEFAULT_PATH) -> dict:
+    """Merge `updates` into the configuration file at `path` (created if absent), keeping the
+    rest; nothing is written unless the result loads. Returns the file's new tree."""
+    return files.write_overrides(path, updates, default, SCHEMA, ConfigError)
 

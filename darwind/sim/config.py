@@ -2,7 +2,9 @@
 
 The same options configure the robot from Python (`SimConfig`, `Faults`), from a pyserial URL's
 query string (``dxlsim://?seed=1&drop=7:0.5``) and from ``darwind sim-bus`` (``--drop 7:0.5``):
-`OPTIONS` is the one table of names, syntax and help, and `apply_option` the one parser.
+`OPTIONS` is the one table of names, syntax and help, and `apply_option` the one parser. A
+bounded number in an option is a darwind.settings key, checked and worded as every other
+setting's; the defaults the help states are SimConfig's own.
 
 Per-device options name a device by its robot ID (servos 1-20, FSR 111/112, CM-730 200) or ``*``
 for every device; the ID is the device's place on the robot, so a fault follows the physical
@@ -10,7 +12,10 @@ device even if its ID register is rewritten. Times in windows are seconds of sim
 the robot was created (``vanish=9@1.5-3`` = gone from 1.5 s to 3 s; ``vanish=9`` = gone for good).
 Several values go in one option separated by commas, or by repeating the option.
 ``fall=forward@2.5`` tips the whole robot over from 2.5 s: the CM-730's accelerometer and gyro
-read the trunk rotating onto its front (or back, or side) over FALL_S.
+read the trunk rotating onto its front (or back, or side) over FALL_S. ``press=START@3`` presses
+a button of the CM-730 for a tap (PRESS_S) at 3 s, ``press=START@3-5.5`` holds it from 3 s to
+5.5 s; ``voltage_ramp=9.8@10-20`` lets the supply sag from what it is at 10 s to 9.8 V at 20 s
+(a battery running down), where it stays.
 """
 
 from __future__ import annotations
@@ -18,10 +23,12 @@ from __future__ import annotations
 import math
 import random
 from dataclasses import dataclass, field
-from typing import Callable, Iterable, Mapping
+from typing import Callable, Iterable, Mapping, TypeVar
 
+from darwind.robot.joints import SERVO_IDS
+from darwind.settings.keys import Key, Refused, suggest
 from protocol.errors import StatusError
-from protocol.tables.cm730 import CM730
+from protocol.tables.cm730 import BUTTONS, CM730
 from protocol.tables.fsr import FSR
 from protocol.tables.mx28 import MX28
 
@@ -29,6 +36,7 @@ ALL = -1  # per-device maps: the entry for every device ("*")
 FALL_DIRECTIONS = ("forward", "backward", "sideways")
 FALL_S = 0.3  # from upright to lying: a 30 cm robot tipping over its foot edge
 PHYSICS_CLOCKS = ("lockstep", "wall")
+PRESS_S = 0.2  # a press without an end: a tap, longer than any debounce, far from a long press
 # A device's own time from the end of an instruction to the start of its status packet, with
 # Return Delay Time 0: measured 18-24 µs on an AX-12 (docs/hardware.md, "Bus timing"); the
 # MX-28's, the FSR board's and the CM-730's are not published, so the AX-12's READ figure.
@@ -85,8 +93,27 @@ class Fall:
 
 
 @dataclass(slots=True)
+class Press:
+    """A CM-730 button (its register bit) held down during `window`."""
+
+    bit: int
+    window: Window
+
+
+@dataclass(slots=True)
+class Ramp:
+    """The supply moving linearly, from what it is at `start`, to `volts` at `end` (seconds
+    since the robot was created); it stays there after."""
+
+    volts: float
+    start: float
+    end: float
+
+
+@dataclass(slots=True)
 class Faults:
-    """Fault injection, by device (robot ID or ALL); mutable while the robot runs."""
+    """Fault injection, by device (robot ID or ALL), and the scripted world around the robot (a
+    finger on a button, a battery running down); mutable while the robot runs."""
 
     drop: dict[int, Rate] = field(default_factory=dict)       # reply not sent
     corrupt: dict[int, Rate] = field(default_factory=dict)    # one reply byte flipped
@@ -96,6 +123,25 @@ class Faults:
     vanish: dict[int, list[Window]] = field(default_factory=dict)  # off the bus
     unplug: list[Window] = field(default_factory=list)        # the whole port gone (USB unplug)
     fall: Fall | None = None                                  # the robot tips over
+    presses: list[Press] = field(default_factory=list)        # the CM-730's buttons
+    voltage_ramps: list[Ramp] = field(default_factory=list)   # the supply sags (in start order)
+
+    def buttons(self, t: float) -> int:
+        """The CM-730's button register at `t` seconds after the robot started."""
+        bits = 0
+        for press in self.presses:
+            if t in press.window:
+                bits |= press.bit
+        return bits
+
+    def supply(self, volts: float, t: float) -> float:
+        """The supply at `t` seconds after the robot started, `volts` before any ramp."""
+        for ramp in self.voltage_ramps:
+            if t <= ramp.start:
+                break
+            share = 1.0 if t >= ramp.end else (t - ramp.start) / (ramp.end - ramp.start)
+            volts += (ramp.volts - volts) * share
+        return volts
 
     def vanished(self, robot_id: int, t: float) -> bool:
         """Whether the device is off the bus at `t` seconds after the robot started."""
@@ -153,6 +199,35 @@ class SimConfig:
 
 # --- parsing -------------------------------------------------------------------------------
 
+_DEFAULT = SimConfig()   # what an option left out leaves, as the help says it
+N = TypeVar("N", int, float)
+
+# The bounded numbers an option's value holds: each named as its messages name it.
+PROBABILITY = Key("probability", float, 0.0, 1.0)
+LATENCY_TIMER = Key("latency timer", float, 0.0, 255.0, "ms", doc="the FT232R's range")
+RX_IDLE = Key("receive idle time", float, 0.1, 60_000.0, "ms")
+TURNAROUND = Key("turnaround", float, 0.0, 10_000.0, "µs")
+BOARD_ID = Key("ID", int, 0, 253)
+BIT_RATE = Key("bit rate", int, 9600, 1_000_000)
+FIRMWARE = Key("firmware", int, 0, 255, doc="the one-byte register")
+SUPPLY = Key("voltage", float, 0.0, 25.0, "V")
+
+
+def _bounded(key: Key, value: N) -> N:
+    """`value` if `key` takes it, else a ValueError naming the key, the value and its range."""
+    try:
+        return key.check(value)
+    except Refused:
+        unit = f" {key.unit}" if key.unit else ""
+        why = f" ({key.doc})" if key.doc else ""
+        raise ValueError(f"{key.name} {_plain(value)}{unit} is outside "
+                         f"{_plain(key.min)}..{_plain(key.max)}{why}") from None
+
+
+def _plain(number: float | None) -> str:
+    return f"{number:g}" if isinstance(number, float) else str(number)
+
+
 def _device(text: str) -> int:
     text = text.strip()
     if text == "*":
@@ -176,10 +251,7 @@ def _rate(text: str) -> Rate:
         if every < 1:
             raise ValueError(f"every-Nth rate needs N >= 1, got {text!r}")
         return Rate(every=every)
-    p = float(text)
-    if not 0.0 <= p <= 1.0:
-        raise ValueError(f"probability {p} is outside 0..1")
-    return Rate(probability=p)
+    return Rate(probability=_bounded(PROBABILITY, float(text)))
 
 
 def _window(text: str) -> Window:
@@ -261,30 +333,49 @@ def _set_fall(c: SimConfig, v: str) -> None:
     c.faults.fall = Fall(direction, start)
 
 
+def _set_press(c: SimConfig, v: str) -> None:
+    name, sep, span = v.partition("@")
+    bit = BUTTONS.get(name.strip().upper())
+    if bit is None or not sep:
+        raise ValueError(f"expected BUTTON@T or BUTTON@T0-T1 with BUTTON one of "
+                         f"{', '.join(BUTTONS)}, got {v!r}")
+    window = _window(span)
+    if "-" not in span:
+        window.end = window.start + PRESS_S
+    c.faults.presses.append(Press(bit, window))
+
+
+def _set_voltage_ramp(c: SimConfig, v: str) -> None:
+    volts, sep, span = v.partition("@")
+    if not sep:
+        raise ValueError(f"expected V@T0-T1 (or V@T, a step at T), got {v!r}")
+    start, dash, end = span.partition("-")
+    ramp = Ramp(_bounded(SUPPLY, float(volts)), float(start),
+                float(end) if dash else float(start))
+    if ramp.end < ramp.start:
+        raise ValueError(f"ramp {span!r} ends before it starts")
+    ramps = c.faults.voltage_ramps
+    ramps.append(ramp)
+    ramps.sort(key=lambda r: r.start)
+
+
 def _set_usb_latency(c: SimConfig, v: str) -> None:
-    ms = float(v)
-    if not 0.0 <= ms <= 255.0:
-        raise ValueError(f"latency timer {ms:g} ms is outside 0..255 (the FT232R's range)")
-    c.usb_latency_ms = ms
+    c.usb_latency_ms = _bounded(LATENCY_TIMER, float(v))
 
 
 def _set_rx_idle(c: SimConfig, v: str) -> None:
-    ms = float(v)
-    if not 0.0 < ms <= 60_000.0:
-        raise ValueError(f"receive idle time {ms:g} ms is outside (0, 60000]")
-    c.rx_idle_ms = ms
+    c.rx_idle_ms = _bounded(RX_IDLE, float(v))
 
 
 def _set_turnaround(c: SimConfig, v: str) -> None:
     key, us = _split(v, "US")
-    value = float(us)
-    if not 0.0 <= value <= 10_000.0:
-        raise ValueError(f"turnaround {value:g} µs is outside 0..10000")
-    c.turnaround_us[_device(key)] = value
+    c.turnaround_us[_device(key)] = _bounded(TURNAROUND, float(us))
 
 
 _FEET = {"both": ("right", "left"), "none": (), "left": ("left",), "right": ("right",)}
+_FEET_NAME = {feet: name for name, feet in _FEET.items()}
 _SIDES = ("left", "right")
+_ON_OFF = {True: "on", False: "off"}
 
 
 def _set_feet(c: SimConfig, v: str) -> None:
@@ -303,18 +394,12 @@ def _side(text: str) -> str:
 
 def _set_fsr_id(c: SimConfig, v: str) -> None:
     key, value = _split(v, "ID")
-    number = int(value, 0)
-    if not 0 <= number <= 253:
-        raise ValueError(f"ID {number} is outside 0..253")
-    c.fsr_id[_side(key)] = number
+    c.fsr_id[_side(key)] = _bounded(BOARD_ID, int(value, 0))
 
 
 def _set_fsr_baud(c: SimConfig, v: str) -> None:
     key, value = _split(v, "BPS")
-    bps = int(value, 0)
-    if not 9600 <= bps <= 1_000_000:
-        raise ValueError(f"bit rate {bps} is outside 9600..1000000")
-    c.fsr_baud[_side(key)] = bps
+    c.fsr_baud[_side(key)] = _bounded(BIT_RATE, int(value, 0))
 
 
 def _set_leftover(c: SimConfig, v: str) -> None:
@@ -335,12 +420,10 @@ def _set_leftover(c: SimConfig, v: str) -> None:
 def _set_firmware(c: SimConfig, v: str) -> None:
     key, fw = _split(v, "FW")
     servo = _device(key)
-    version = int(fw, 0)
-    if not 0 <= version <= 255:
-        raise ValueError(f"firmware {version} does not fit the one-byte register (0..255)")
-    servos = range(1, 21) if servo == ALL else (servo,)
+    version = _bounded(FIRMWARE, int(fw, 0))
+    servos = SERVO_IDS if servo == ALL else (servo,)
     for s in servos:
-        if not 1 <= s <= 20:
+        if s not in SERVO_IDS:
             raise ValueError(f"firmware applies to servos 1..20, not {s}")
         c.firmware[s] = version
 
@@ -418,35 +501,36 @@ class Option:
 
 
 OPTIONS: tuple[Option, ...] = (
-    Option("seed", "N", "seed of every random choice (noise, probabilistic faults); default 0",
-           _set_seed, fault=False),
+    Option("seed", "N", "seed of every random choice (noise, probabilistic faults); default "
+           f"{_DEFAULT.seed}", _set_seed, fault=False),
     Option("power", "on|off", "start with CM-730 DXL power on and the servos booted, as if a "
-           "previous run left it on; default off (a cold robot: write CM-730 addr 24 = 1 first)",
-           _set_power, fault=False),
-    Option("firmware", "ID:FW", "MX-28 firmware of a servo (default 30); 29 puts P at 26 and D "
-           "at 28; below 27 (too old for darwind) the servo still works, with fw 27's registers",
-           _set_firmware, fault=False),
-    Option("voltage", "V", "supply voltage seen by every device; default 12.0", _set_voltage,
+           f"previous run left it on; default {_ON_OFF[_DEFAULT.power]} (a cold robot: write "
+           "CM-730 addr 24 = 1 first)", _set_power, fault=False),
+    Option("firmware", "ID:FW", "MX-28 firmware of a servo (default "
+           f"{MX28['firmware_version'].default}); 29 puts P at 26 and D at 28; below 27 (too old "
+           "for darwind) the servo still works, with fw 27's registers", _set_firmware,
            fault=False),
-    Option("imu_noise", "COUNTS", "std. deviation of gyro/accel readings; default 1.0",
-           _set_imu_noise, fault=False),
-    Option("fsr_noise", "MN", "std. deviation of each FSR cell in mN; default 20",
-           _set_fsr_noise, fault=False),
-    Option("boot_ms", "MS", "servo/FSR boot time after DXL power on; default 150", _set_boot_ms,
-           fault=False),
+    Option("voltage", "V", f"supply voltage seen by every device; default {_DEFAULT.voltage:g}",
+           _set_voltage, fault=False),
+    Option("imu_noise", "COUNTS", "std. deviation of gyro/accel readings; default "
+           f"{_DEFAULT.imu_noise:g}", _set_imu_noise, fault=False),
+    Option("fsr_noise", "MN", "std. deviation of each FSR cell in mN; default "
+           f"{_DEFAULT.fsr_noise:g}", _set_fsr_noise, fault=False),
+    Option("boot_ms", "MS", "servo/FSR boot time after DXL power on; default "
+           f"{_DEFAULT.boot_s * 1e3:g}", _set_boot_ms, fault=False),
     Option("usb_latency_ms", "MS", "the FTDI latency timer between the CM-730 and the host: "
            "bytes reach the host in 62-byte USB packets or when the timer expires; default "
-           f"{DEFAULT_USB_LATENCY_MS:g} (darwind's udev rule), 16 is the kernel's default, 0 "
+           f"{_DEFAULT.usb_latency_ms:g} (darwind's udev rule), 16 is the kernel's default, 0 "
            "hands every byte over as it leaves the bus", _set_usb_latency, fault=False),
     Option("rx_idle_ms", "MS", "silence after which an instruction still incomplete is "
-           f"dropped, its bytes discarded; default {DEFAULT_RX_IDLE_MS:g}. A host that writes "
+           f"dropped, its bytes discarded; default {_DEFAULT.rx_idle_ms:g}. A host that writes "
            "one request in pieces far apart in this process's time needs more: an emulated "
            "machine, whose 1 ms USB frames take tens of ms here", _set_rx_idle, fault=False),
     Option("turnaround", "ID:US", "a device's time from the end of an instruction to its "
            f"status packet, on top of its Return Delay Time; default {DEFAULT_TURNAROUND_US:g} "
            "µs for every device (* for all)", _set_turnaround, fault=False),
-    Option("feet", "both|none|left|right", "which foot pressure boards are fitted (they are an "
-           "option on the DARwIn-OP); default both", _set_feet, fault=False),
+    Option("feet", "|".join(_FEET), "which foot pressure boards are fitted (they are an option "
+           f"on the DARwIn-OP); default {_FEET_NAME[_DEFAULT.feet]}", _set_feet, fault=False),
     Option("fsr_id", "SIDE:ID", "a foot board's ID register, e.g. left:100 (a new board's "
            "factory ID); default left 112, right 111", _set_fsr_id, fault=False),
     Option("fsr_baud", "SIDE:BPS", "a foot board's bit rate, e.g. left:57600 (a new board's "
@@ -474,17 +558,24 @@ OPTIONS: tuple[Option, ...] = (
            f"{', '.join(FALL_DIRECTIONS)} (sideways: onto its right side): the CM-730's gravity "
            f"vector turns to lying in {FALL_S:g} s, the gyro reads the rotation meanwhile; it "
            "stays down", _set_fall),
+    Option("press", "BUTTON@T[-T1]", "press a CM-730 button, MODE or START, at T seconds: for "
+           f"a tap of {PRESS_S:g} s, or held until T1", _set_press, fault=False),
+    Option("voltage_ramp", "V@T0[-T1]", "the supply sags (or rises) from what it is at T0 to V "
+           "volts at T1, linearly, and stays there (no T1: a step at T0), a battery running "
+           "down: every device sees it (CM-730 address 50, the servos' speed)",
+           _set_voltage_ramp, fault=False),
     Option("physics", "on|off", "a MuJoCo body behind the devices (needs the [sim] extra: "
-           "pip install -e '.[sim]'): servos, IMU and FSRs from physics; default off",
-           _set_physics, fault=False, const="on"),
+           "pip install -e '.[sim]'): servos, IMU and FSRs from physics; default "
+           f"{_ON_OFF[_DEFAULT.physics]}", _set_physics, fault=False, const="on"),
     Option("slope", "DEG", "physics scene: the floor rises DEG degrees toward the robot's "
            "forward (negative: downhill); implies physics", _set_slope, fault=False),
     Option("ball", "X,Y", "physics scene: a ball at X,Y metres (the robot starts at 0,0 facing "
            "+x); implies physics", _set_ball, fault=False, split=False),
     Option("physics_clock", "|".join(PHYSICS_CLOCKS),
-           "lockstep (default): the body moves at each SYNC_WRITE and BULK_READ to the request's "
-           "time, deterministic and as fast as the host cycles; wall: once the host has begun its "
-           "cycle it also moves on with the clock between requests (interactive runs)", _set_physics_clock, fault=False),
+           "lockstep: the body moves at each SYNC_WRITE and BULK_READ to the request's time, "
+           "deterministic and as fast as the host cycles; wall: once the host has begun its "
+           "cycle it also moves on with the clock between requests (interactive runs); default "
+           f"{_DEFAULT.physics_clock}", _set_physics_clock, fault=False),
     Option("camera_socket", "PATH|off", "physics: render the head camera at 30 frames per "
            "second of simulated time and serve the frames on the Unix socket PATH, read by "
            "`darwind run --camera sim:PATH` (darwind.sim.camera); implies physics. sim-bus "
@@ -498,7 +589,9 @@ def apply_option(config: SimConfig, name: str, value: str) -> None:
     """Apply one option (comma-separated values allowed); errors name the option and value."""
     option = BY_NAME.get(name)
     if option is None:
-        raise ValueError(f"unknown simulator option {name!r}; known: {', '.join(BY_NAME)}")
+        close = suggest(name, BY_NAME)
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        raise ValueError(f"unknown simulator option {name!r}{hint}; known: {', '.join(BY_NAME)}")
     for part in value.split(",") if option.split else (value,):
         try:
             option.apply(config, part.strip())
