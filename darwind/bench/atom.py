@@ -206,7 +206,7 @@ def _op_ratios(figures: list[dict]) -> Iterator[dict]:
 # The pure parts measured in the guest, measured again on this host in the same run:
 # (guest figure, bench, its arguments, the host figure, ns per unit of it)
 PURE_PARTS: tuple[tuple[str, str, list[str], str, float], ...] = (
-    ("cpg_step_instructions_p50", "cpg", ["--steps", "5000"], "cpg_step_us_median", 1e3),
+    ("cpg_step_instructions_p50", "cpg", ["--steps", "1000"], "cpg_step_us_median", 1e3),
     ("vision_detect_instructions_p50", "vision",
      ["--frames", "60", "--seconds", "0.5", "--loop-seconds", "0"], "vision_detect_ms_p50", 1e6),
     ("bus_cycle_instructions_p50", "bus", ["--no-sdk", "--repeat", "2000", "--warmup", "200"],
@@ -214,19 +214,28 @@ PURE_PARTS: tuple[tuple[str, str, list[str], str, float], ...] = (
 )
 
 
-def _pure_ratios(figures: list[dict], repeats: int = 3) -> Iterator[dict]:
+def _pure_ratios(figures: list[dict], repeats: int = 9) -> Iterator[dict]:
     """Each pure part's instructions in the guest over this host's nanoseconds for the same
-    bench run natively here (the fastest of a few runs: this host may be busy): the 1-GIPS
-    machine's slowdown against this host, part by part."""
+    bench run natively here (the fastest of several short runs, as for the operations: this
+    host may be busy, and a busy host's median is its load's): the 1-GIPS machine's slowdown
+    against this host, part by part."""
     from darwind.bench.atom_guest import _bench
     guest = {f["figure"]: f["value"] for f in figures}
     for name, bench, argv, host_figure, unit_ns in PURE_PARTS:
         if name not in guest:
             continue
-        host_ns = min(_bench(bench, argv)[host_figure]["value"] * unit_ns for _ in range(repeats))
+        times, errors = [], []
+        for _ in range(repeats):
+            try:
+                times.append(_bench(bench, argv)[host_figure]["value"] * unit_ns)
+            except Exception as exc:  # the host's timing is the noisy half: a failed run is
+                errors.append(f"{type(exc).__name__}: {exc}")   # reported, the others count
+        host_ns = min(times) if times else None
         yield {"figure": "pure_ratio_guest_to_host", "part": name, "unit": "x",
-               "value": round(guest[name] / host_ns, 2), "guest_instructions": guest[name],
-               "host_ns": round(host_ns, 1), "host_figure": f"darwind bench {bench}: {host_figure}",
+               "value": round(guest[name] / host_ns, 2) if host_ns else None,
+               "guest_instructions": guest[name],
+               "host_ns": round(host_ns, 1) if host_ns else None, "host_runs": len(times),
+               "host_errors": errors[:3], "host_figure": f"darwind bench {bench}: {host_figure}",
                "what": "instructions at 1 GIPS over this host's time, measured in the same run"}
 
 

@@ -129,13 +129,19 @@ def test_a_baseline_round_trips_and_catches_a_regression_over_ten_percent(tmp_pa
 
 def test_the_pure_parts_are_set_beside_the_hosts_fastest_run_of_the_same_bench(monkeypatch):
     import darwind.bench.atom_guest as guest
-    runs = iter([9.0, 6.5, 8.0])    # three host runs of bench cpg, in µs: the fastest counts
-    monkeypatch.setattr(guest, "_bench", lambda bench, argv: {
-        "cpg_step_us_median": {"value": next(runs)}})
+    runs = iter([9.0, 6.5, None, 8.0] * 3)   # host runs of bench cpg, in µs (None: it failed)
+
+    def bench(name, argv):
+        value = next(runs)
+        if value is None:
+            raise RuntimeError("a reply came late on the busy host")
+        return {"cpg_step_us_median": {"value": value}}
+    monkeypatch.setattr(guest, "_bench", bench)
     (ratio,) = atom._pure_ratios([_figure("cpg_step_instructions_p50", 65000),
                                   _figure("vision_fps", 30.0)])
     assert ratio["part"] == "cpg_step_instructions_p50"
-    assert ratio["host_ns"] == 6500.0
+    assert ratio["host_ns"] == 6500.0      # the fastest of the runs that worked
+    assert ratio["host_runs"] == 7 and "came late" in ratio["host_errors"][0]
     assert ratio["value"] == 10.0          # 65 000 instructions at 1 GIPS over 6.5 µs
 
 
