@@ -375,7 +375,8 @@ class Bus:
         buf = b""
         while len(buf) < total:
             now = time.monotonic()
-            if now >= deadline:
+            if now >= deadline:   # woken late (a busy CPU): what came meanwhile still counts
+                buf += link.read(total - len(buf), 0.0)
                 break
             got = len(buf)
             k = bisect.bisect_right(ends, got)         # the first packet not complete

@@ -34,6 +34,20 @@ def test_every_device_answers():
     assert [bus.stats[i].answers for i in request.ids] == [1] * 23
 
 
+def test_replies_that_came_while_the_thread_slept_past_the_deadline_are_taken(monkeypatch):
+    # a loop thread woken late on a busy CPU finds every reply waiting: none is lost for that
+    fake, port = robot()
+    bus = Bus(port, latency=ROOMY)
+    request = BulkRead(ENTRIES)
+
+    def oversleep(deadline: float) -> None:
+        time.sleep(max(0.0, deadline - time.monotonic()) + 0.002)
+    monkeypatch.setattr(bus, "_settle", oversleep)
+    result = bus.bulk_read(request)
+    assert result.complete and result.answered == 23
+    assert_others_intact(fake, result, but=-1)
+
+
 def test_result_is_preallocated_and_updated_in_place():
     fake, port = robot()
     bus = Bus(port, latency=ROOMY)
