@@ -492,7 +492,10 @@ class Loop:
                 if self.menu.on_mode(running):
                     log.info("button %s: stopping %s; selected %s", name, self.mode,
                              self.menu.selected)
-                    self.set_mode("idle")
+                    if self.mode == "motion":   # a motion or get-up stops where it is
+                        self.stop_motion(brake=True)
+                    else:
+                        self.set_mode("idle")
                 else:
                     log.info("button %s: selected %s", name, self.menu.selected)
             else:

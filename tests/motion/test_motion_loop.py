@@ -182,6 +182,22 @@ def test_brake_holds_where_the_joints_are_and_the_walk_then_starts_from_the_stan
     assert walking[0] < 0.5 and loop.cpg.walking
 
 
+def test_the_mode_button_stops_a_motion_where_it_is(rig):
+    from protocol.tables.cm730 import BUTTON_MODE
+    loop = rig.loop
+    command(rig, lambda lp: lp.play_motion("walk_ready"))
+    rig.run(0.3)
+    rig.robot.cm730.buttons = BUTTON_MODE       # pressed, then let go: the press is the release
+    rig.run(0.2)
+    rig.robot.cm730.buttons = 0
+    rig.run(0.2)
+    assert loop.mode == "idle" and not loop.player.busy
+    assert loop.player.outcome == "walk_ready aborted: motion.stop"
+    held = list(loop.targets)
+    rig.run(0.5)
+    assert loop.targets == held                  # where the motion was, held
+
+
 def test_hold_keeps_the_motions_last_pose(rig):
     loop = rig.loop
     command(rig, lambda lp: lp.play_motion("walk_ready", hold=True))
