@@ -177,7 +177,10 @@ def handlers_for(daemon: Daemon) -> dict[str, Callable[[dict[str, Any]], Any]]:
     def gait_preset(p: dict[str, Any]) -> Pending:
         name = p["name"]
         values = preset(name)
-        return on_loop(lambda lp: lp.gait_preset(name, values) | lp.walk_params())
+        def apply(lp: Loop) -> dict[str, Any]:
+            applied = lp.gait_preset(name, values)
+            return lp.walk_params() | applied     # the command in force, then the preset
+        return on_loop(apply)
 
     def regulation_set(p: dict[str, Any]) -> Pending:
         # The master switch follows the mechanisms: on while any of them is, so that switching

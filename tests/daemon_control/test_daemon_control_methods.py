@@ -282,7 +282,8 @@ def test_telemetry_subscribe_at_the_asked_rate_and_unsubscribe(daemon: RunningDa
     code, out, _ = darwinctl(daemon, "watch", "--count", "3", "--rate", "10")
     lines = out.splitlines()
     assert code == 0 and len(lines) == 3
-    assert all(line.startswith("mode idle | phase L ") and " | late " in line for line in lines)
+    assert all(line.startswith("mode idle (cpg) | phase L ") and " | late " in line
+               for line in lines)
     code, out, _ = darwinctl(daemon, "watch", "--count", "2", "--json")
     assert code == 0 and [set(json.loads(line)) for line in out.splitlines()] == \
         [set(WATCH_FIELDS)] * 2
