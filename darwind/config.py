@@ -28,7 +28,7 @@ from darwind.behaviour.fall import FallThresholds
 from darwind.behaviour.leds import PANEL_PATTERNS, LedConfig
 from darwind.cpg.params import preset_names
 from darwind.gait import ENGINES
-from darwind.loop import USER_MODES, LoopConfig
+from darwind.loop import RECOVER, USER_MODES, LoopConfig
 from darwind.behaviour.head import HeadConfig
 from darwind.startup import ServoSetup
 from darwind.feet import FEET_SETTINGS
@@ -36,7 +36,7 @@ from darwind.robot.joints import BY_NAME
 from darwind.settings import files
 from darwind.settings.keys import Key
 from darwind.settings.tree import (Cells, Choice, IntList, Items, Number, Record, SettingsError,
-                                   Value, setting)
+                                   Text, Value, setting)
 
 
 class ConfigError(SettingsError):
@@ -137,6 +137,20 @@ class SafetySection:
         return []
 
 
+@dataclass(frozen=True, slots=True)
+class FallSection:
+    recover: str = setting(OffChoice(RECOVER), "after a fall: off = stay down in the safe "
+                           "state; command = get up on `getup` (darwinctl getup); auto = get up "
+                           "at once")
+
+
+@dataclass(frozen=True, slots=True)
+class MotionSection:
+    files: tuple = setting(Items(Text(4096), 0, 64), "motion files merged over the shipped ones, "
+                           "in order (absolute paths; `darwind motion import` makes one from a "
+                           "ROBOTIS motion_4096.bin)")
+
+
 _PAN, _TILT = BY_NAME["head_pan"], BY_NAME["head_tilt"]
 
 
@@ -153,7 +167,7 @@ class HeadSection:
 
     def problems(self) -> list[tuple[tuple[str, ...], str]]:
         """Cross-key rules: each range open, home inside both."""
-        out = []
+        out: list[tuple[tuple[str, ...], str]] = []
         for key in ("pan_limits_deg", "tilt_limits_deg"):
             lo, hi = getattr(self, key)
             if not lo < hi:
@@ -170,9 +184,9 @@ class HeadSection:
 @dataclass(frozen=True, slots=True)
 class BallFollowSection:
     compass_horizon: float = setting(Number(float, -20.0, 20.0, "deg"), "A_compass with the gaze "
-                                     "at the horizon (seed: 12)")
+                                     "at the horizon (the paper, 4.4: 12)")
     compass_feet: float = setting(Number(float, -20.0, 20.0, "deg"), "A_compass with the gaze at "
-                                  "the feet (seed: 0)")
+                                  "the feet (the paper, 4.4: 0)")
     compass_min: float = setting(Number(float, -20.0, 20.0, "deg"), "A_compass at least this "
                                  "while following, until the ball is at the feet (between "
                                  "compass_feet and compass_horizon)")
@@ -180,9 +194,9 @@ class BallFollowSection:
                                       "below the image centre with the head at its lowest tilt "
                                       "is at the feet: the walk stops (ROBOTIS: -5)")
     turn_full: float = setting(Number(float, 0.0, 30.0, "deg"), "A_turn at pan = pan_full_deg "
-                               "(seed: 15)")
+                               "(the paper, 4.4: 15)")
     pan_full_deg: float = setting(Number(float, 10.0, 120.0, "deg"), "head pan for turn_full "
-                                  "(seed: 90)")
+                                  "(the paper, 4.4: 90)")
     lost_frames: int = setting(Number(int, 0, 300, "frames"), "ball missing this long stops "
                                "the walk")
 
@@ -201,7 +215,7 @@ class ButtonsSection:
 
     def problems(self) -> list[tuple[tuple[str, ...], str]]:
         """Cross-key rules: a long press is longer than the debounce, each mode listed once."""
-        out = []
+        out: list[tuple[tuple[str, ...], str]] = []
         if not self.debounce_s < self.long_press_s:
             out.append((("debounce_s", "long_press_s"), f"debounce_s {self.debounce_s} must be "
                         f"below long_press_s {self.long_press_s}"))
@@ -250,6 +264,8 @@ class DaemonConfig:
     startup: StartupSection = setting(Record(StartupSection), "start-up")
     gait: GaitSection = setting(Record(GaitSection), "walking")
     safety: SafetySection = setting(Record(SafetySection), "safe state and fault thresholds")
+    fall: FallSection = setting(Record(FallSection), "what follows a fall")
+    motion: MotionSection = setting(Record(MotionSection), "keyframe motions")
     head: HeadSection = setting(Record(HeadSection), "head range and home")
     ball_follow: BallFollowSection = setting(Record(BallFollowSection), "ball following")
     buttons: ButtonsSection = setting(Record(ButtonsSection), "the CM-730's buttons")
@@ -301,6 +317,7 @@ class DaemonConfig:
             max_joint_speed_dps=self.startup.max_joint_speed_dps,
             stale_cycles=self.loop.stale_cycles, safe_state=s.safe_state,
             safe_move_s=s.safe_move_s, shutdown_timeout_s=s.shutdown_timeout_s,
+            servos=self.servo_setup, recover=self.fall.recover,
             fall=FallThresholds(s.fall_forward_g, s.fall_backward_g, s.fall_side_g,
                                 s.fall_window_cycles),
             head=HeadConfig(pan_limits_deg=self.head.pan_limits_deg,

@@ -36,6 +36,7 @@ from darwind.config import ConfigError, DaemonConfig, load_config
 from darwind.control.server import ControlServer, ServerError, socket_path
 from darwind.loop import Loop
 from darwind.mailbox import Inbox, Latest
+from darwind.motion.library import load_motions, shipped_paths
 from darwind.robot.body import BodyIO
 from darwind.startup import StartupError, bring_up
 from darwind.robot.calibration import CalibrationError, load_calibration
@@ -171,6 +172,8 @@ class Daemon:
         self.clock, self.sleep = clock, sleep
         self.config = config
         self.calibration = calibration
+        # every motion file checked now: a bad one stops the daemon before anything moves
+        self.motions = load_motions([*shipped_paths(), *config.motion.files]).motions
         self.sim: SimChoice | None = None
         self._sim_dir: str | None = None
         self._simulated: SimulatedRobot | None = None   # the robot behind a dxlsim:// port
@@ -301,14 +304,14 @@ class Daemon:
         """Bring the robot up and return a loop that will move it slowly to standing (after a
         reconnect from the safe state: a loop that takes the safe state again)."""
         body = BodyIO(self.calibration, JOINTS, feet=self.config.feet != "off")
-        devices, measured = bring_up(bus, body, boot_wait_s=self.config.boot_wait_s,
-                                     servos=self.config.servo_setup, feet=self.config.feet)
+        _, measured = bring_up(bus, body, boot_wait_s=self.config.boot_wait_s,
+                               servos=self.config.servo_setup, feet=self.config.feet)
         loop = self.loop
         stay_safe = False
         if loop is None:
             loop = Loop(bus, body, self.config.loop_config, inbox=self.inbox, vision=self.vision,
                         ring=self.ring, notifier=self.notifier, on_ready=self._ready,
-                        clock=self.clock, sleep=self.sleep)
+                        clock=self.clock, sleep=self.sleep, motions=self.motions)
             loop.stop_requested = self.stop
         else:  # after a reconnect: same loop state and subscribers, fresh body and bus
             stay_safe = loop.mode == "safe"
@@ -316,7 +319,6 @@ class Daemon:
             loop.gait.stop()
             loop.gait.reset()
             loop.feet_changed()
-        loop.devices = devices
         loop.begin(measured, stay_safe)
         if loop.torque:               # not limp in the safe state
             goals, _ = body.encode(loop.targets)
@@ -372,7 +374,7 @@ class Daemon:
             if self.config.realtime_priority:
                 enable_realtime(self.config.realtime_priority)
             sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
-            self._start_services(stack)
+            self._start_services(stack, self.loop)
             if self.args.duration:
                 timer = threading.Timer(self.args.duration, self.request_stop,
                                         (f"--duration {self.args.duration:g} s",))
@@ -395,7 +397,7 @@ class Daemon:
                 log.info("stopped after %d cycles, %d overruns", t.cycle, t.overruns)
         return EXIT_OK
 
-    def _start_services(self, stack: ExitStack) -> None:
+    def _start_services(self, stack: ExitStack, loop: Loop) -> None:
         """The recorder, the command socket and the vision process, as asked."""
         if self.args.record:
             from darwind.telemetry.recorder import Recorder
@@ -416,7 +418,7 @@ class Daemon:
                                    controls=opencv_controls(self.calibration.camera))
             vision.start()
             stack.callback(vision.stop)
-            self.loop.attach_camera(vision.set_gaze)
+            loop.attach_camera(vision.set_gaze)
 
 
 def _run(args: argparse.Namespace) -> int:

@@ -35,6 +35,11 @@ A reply later than its deadline (Return Delay Time not set to 0 on the devices w
 assumes it, a margin too small for the USB adapter) can arrive during the next transaction,
 where its ID decides what it is taken for; size ``latency`` and ``return_delay`` for the real
 adapter, and watch the timeout counters.
+
+One file of ~500 lines because it is one object: unicast transactions, write-only frames and the
+bulk read share the port, its lock, the deadlines and the counters. The parts that stand apart
+are modules of their own: the request and its result (bulk), the port's I/O (link), the errors,
+opening the port (port).
 """
 
 from __future__ import annotations
@@ -67,13 +72,14 @@ DEFAULT_SETTLE = 0.001
 STATUS_RETURN_LEVEL_ADDRESS = 16   # the same address on the MX-28, CM-730 and FSR boards
 # Error bits meaning "the instruction was not carried out" (the rest report a condition).
 NOT_DONE = StatusError.RANGE | StatusError.INSTRUCTION | StatusError.CHECKSUM
-_BITS = tuple(StatusError)
+# Each error bit with its name (every one is named).
+_BITS: tuple[tuple[StatusError, str], ...] = tuple((b, b.name) for b in StatusError if b.name)
 
 log = logging.getLogger(__name__)
 
 
 def _error_bit_counts() -> dict[str, int]:
-    return {bit.name: 0 for bit in _BITS}
+    return {name: 0 for _, name in _BITS}
 
 
 @dataclass(slots=True)
@@ -91,9 +97,9 @@ class DeviceStats:
         """Count the bits of a non-zero error byte."""
         self.last_error = ERROR_FLAGS[code]
         bits = self.error_bits
-        for bit in _BITS:
+        for bit, name in _BITS:
             if code & bit:
-                bits[bit.name] += 1
+                bits[name] += 1
 
 
 @dataclass(slots=True)

@@ -88,8 +88,8 @@ class ControlServer:
         # The fields telemetry.subscribe sends when it names none: all that its schema declares.
         subscribe = next((m for m in methods if m.name == "telemetry.subscribe"), None)
         fields = [p.choices for p in subscribe.params if p.name == "fields"] if subscribe else []
-        self._subscriptions = Subscriptions(telemetry, fields[0] if fields else None,
-                                            config.max_subscriptions)
+        declared = tuple(fields[0]) if fields and fields[0] is not None else None
+        self._subscriptions = Subscriptions(telemetry, declared, config.max_subscriptions)
         self._dispatch = Dispatcher(methods, {
             "telemetry.subscribe": self._subscriptions.subscribe,
             "telemetry.unsubscribe": self._subscriptions.unsubscribe,
@@ -172,7 +172,7 @@ class ControlServer:
             elif key.fileobj is self._wake_r:
                 self._wake_r.recv(64)
             else:
-                client = self._clients.get(key.fileobj)  # type: ignore[arg-type]
+                client = self._clients.get(key.fileobj)  # type: ignore[call-overload]
                 if client is not None:
                     self._guarded(client, self._ready, client, mask)
         now = time.monotonic()

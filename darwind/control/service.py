@@ -29,6 +29,8 @@ from darwind.cpg.params import ParamError, load_preset, preset_names
 from darwind.gait import COMMAND_PARAMS, ENGINE_TITLES, ENGINES
 from darwind.settings.keys import Key
 from darwind.mailbox import Pending
+from darwind.motion.library import listing
+from darwind.motion.model import Motion
 from darwind.robot.postures import POSTURES
 from darwind.telemetry.record import FAULT_BITS, FIELDS, MODES, names_of
 from darwind.zmp import PARAMS as ZMP_PARAMS
@@ -62,17 +64,19 @@ def tables_for(loop: Loop) -> Tables:
     postures."""
     head = loop.config.head
     return socket_tables(loop.cpg.specs, head.pan_limits_deg, head.tilt_limits_deg,
-                         loop.zmp.specs)
+                         loop.zmp.specs, motions=loop.motions)
 
 
 def socket_tables(specs: Mapping[str, Key], pan_limits_deg: tuple[float, float],
                   tilt_limits_deg: tuple[float, float],
-                  zmp_specs: Mapping[str, Key] = ZMP_PARAMS) -> Tables:
+                  zmp_specs: Mapping[str, Key] = ZMP_PARAMS,
+                  motions: Mapping[str, Motion] | None = None) -> Tables:
     """The socket's validation tables from their owners: both gait engines' parameter specs
-    (the CPG's, the ZMP walker's), the head's limits, the shipped presets, the postures and the
-    telemetry record. walk.set takes the walk command both engines share (compass, turn: the
-    CPG's ranges; lateral: the ZMP walker's vy), then each engine's own parameters, marked with
-    the engine; a name both have, with other units, is checked by the engine in use."""
+    (the CPG's, the ZMP walker's), the head's limits, the shipped presets, the postures, the
+    telemetry record and the motions. walk.set takes the walk command both engines share
+    (compass, turn: the CPG's ranges; lateral: the ZMP walker's vy), then each engine's own
+    parameters, marked with the engine; a name both have, with other units, is checked by the
+    engine in use."""
     aliased = {v: k for k, v in WALK_ALIASES.items()}
     walk = {}
     for name, spec in specs.items():
@@ -110,6 +114,7 @@ def socket_tables(specs: Mapping[str, Key], pan_limits_deg: tuple[float, float],
         engines=ENGINES,
         postures=("stance",) + tuple(POSTURES),
         telemetry_fields=tuple(name for name, _, _ in FIELDS),
+        motions=None if motions is None else listing(motions),
     )
 
 
@@ -197,6 +202,7 @@ def handlers_for(daemon: Daemon) -> dict[str, Callable[[dict[str, Any]], Any]]:
             return _regulation_result(lp, params)
         return on_loop(apply)
 
+    motion_listing = listing(loop.motions)   # what motion.list answers, made once
     reloaded = CachedCalibration()
     # parsed now, before the loop runs; what fails is left for a request to report
     for name in preset_names():
@@ -228,6 +234,10 @@ def handlers_for(daemon: Daemon) -> dict[str, Callable[[dict[str, Any]], Any]]:
         "regulation.set": regulation_set,
         "calibration.reload": calibration_reload,
         "estop": lambda p: on_loop(lambda lp: lp.estop()),
+        "motion.play": lambda p: on_loop(lambda lp: lp.play_motion(p["name"], p["hold"])),
+        "motion.stop": lambda p: on_loop(lambda lp: lp.stop_motion(p["brake"])),
+        "motion.list": lambda p: motion_listing,   # the library does not change: no loop
+        "getup": lambda p: on_loop(lambda lp: lp.getup()),
     }
 
 

@@ -25,9 +25,10 @@ the cycle), and alone, both engines' steps interleaved under the same conditions
 (darwind.gaitcost.interleaved), which is what the paper's figure is.
 
 It writes experiment-compare-zmp.csv (one row per walk: the command, the walk's outcome and the
-window's figures), experiment-compare-zmp-cpu.csv (the step costs) and four PNGs: experiment-compare-zmp.png (step length against the common walk
-command, work against speed, the engines' CPU per cycle), -joints (Fig. 14), -fsr (Fig. 15) and
--feet (Fig. 16), the last three for Table 3's CPG walk and the ZMP walker's matched one.
+window's figures), experiment-compare-zmp-cpu.csv (the step costs) and four PNGs:
+experiment-compare-zmp.png (step length against the common walk command, work against speed,
+the engines' CPU per cycle), -joints (Fig. 14), -fsr (Fig. 15) and -feet (Fig. 16), the last
+three for Table 3's CPG walk and the ZMP walker's matched one.
 """
 
 from __future__ import annotations
@@ -135,9 +136,11 @@ def run(plan: Plan, options: Options) -> list[str]:
                                             "A_compass": compass})
     for vx in plan.zmp_vx:
         metered("zmp", "forward", vx, {"vx": vx, "max_step_x": ZMP_PARAMS["max_step_x"].max})
-    longest = {"vx": ZMP_PARAMS["vx"].max, "max_step_x": ZMP_PARAMS["max_step_x"].max,
+    vx_max = ZMP_PARAMS["vx"].max
+    assert vx_max is not None                     # vx is a bounded key
+    longest = {"vx": vx_max, "max_step_x": ZMP_PARAMS["max_step_x"].max,
                "cycle_period": LONG_CYCLE_S}
-    metered("zmp", "longest", ZMP_PARAMS["vx"].max, longest)
+    metered("zmp", "longest", vx_max, longest)
     for vy in plan.zmp_vy:
         metered("zmp", "sideways", vy, {"vx": 0.0, "vy": vy,
                                         "max_step_y": ZMP_PARAMS["max_step_y"].max})

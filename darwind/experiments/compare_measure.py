@@ -128,6 +128,8 @@ class Meter:
         if not self._on:
             return False
         record = rig.loop.ring.latest()
+        if record is None:        # no cycle recorded yet: nothing to measure
+            return False
         trace = self.trace
         trace.t.append(t)
         target = record["target"]

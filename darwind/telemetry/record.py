@@ -36,6 +36,9 @@ are joint-space degrees (darwind.robot.joints); feet are ordered left, right.
     button_events  u4        button events so far (a subscriber sees one it missed)
     leds           u2[3]     what the CM-730's LEDs were set to: panel (address 25), head and
                              eye colours (26, 28; 15-bit, darwind.behaviour.leds)
+    motion         u2        the motion playing: 1 + its place in motion.list's (name) order,
+                             0 none
+    motion_pose    u2        its pose (the ROBOTIS step), from 1; 0 none
     engine         u1        the gait engine that ran: its index in darwind.gait.ENGINES
                              (0 the CPG, 1 the ZMP walker)
     lateral        f4        commanded sideways speed (m/s; the CPG's is always 0)
@@ -84,12 +87,14 @@ FIELDS: tuple[tuple[str, str, int], ...] = (
     ("button_event", "u1", 1),
     ("button_events", "u4", 1),
     ("leds", "u2", 3),
+    ("motion", "u2", 1),
+    ("motion_pose", "u2", 1),
     ("engine", "u1", 1),
     ("lateral", "f4", 1),
     ("gait_us", "f4", 1),
 )
 
-MODES = ("idle", "walk", "ball_follow", "head_manual", "safe", "starting")
+MODES = ("idle", "walk", "ball_follow", "head_manual", "safe", "starting", "motion")
 
 # Phase-regulation events: bit = 2 * mechanism + leg (leg 0 = left, 1 = right), mechanisms as
 # darwind.cpg.core names them: a_adv early touchdown, a_del late touchdown, b_adv early unload,

@@ -2,7 +2,7 @@
 
 A `Register` says where a value lives (address, size), who may write it, its documented default
 and write range, and how its raw value maps to a physical unit (``value * scale`` in ``unit``).
-Facts and sources: shared/reference/darwin-op-hardware.md §3.
+Facts and sources: docs/robot.md, Control tables.
 """
 
 from __future__ import annotations
@@ -30,6 +30,13 @@ class Register:
     @property
     def writable(self) -> bool:
         return self.access == "RW"
+
+    @property
+    def default_value(self) -> int:
+        """The documented default, for a register that has one (ValueError otherwise)."""
+        if self.default is None:
+            raise ValueError(f"register {self.name} has no documented default")
+        return self.default
 
     @property
     def limit(self) -> int:
@@ -91,4 +98,5 @@ class ControlTable:
         return image
 
     def __repr__(self) -> str:
-        return f"ControlTable({self.name!r}, model={self.model_number}, {len(self.registers)} registers)"
+        return (f"ControlTable({self.name!r}, model={self.model_number}, "
+                f"{len(self.registers)} registers)")

@@ -1,4 +1,4 @@
-"""The method table: what issue 7 asks for, bound to handlers, documented with valid examples."""
+"""The method table: the protocol's methods, bound to handlers, documented with valid examples."""
 
 from __future__ import annotations
 
@@ -12,15 +12,16 @@ from darwind.control.jsonrpc import Param
 from darwind.control.methods import (CLIENT_TABLES, COMMANDS, EXTENSIBLE, MODES, SERVER_METHODS,
                                      build_methods, method_table)
 
-ISSUE_7_METHODS = {"status", "walk.start", "walk.stop", "walk.set", "gait.preset", "mode.set",
-                   "head.set", "torque.set", "posture.set", "regulation.set",
-                   "calibration.reload", "telemetry.subscribe", "telemetry.unsubscribe", "estop"}
-GAIT_METHODS = {"gait.engine"}   # the choice of gait engine, CPG or ZMP
-METHODS = ISSUE_7_METHODS | GAIT_METHODS
+# The core methods (walking, head, modes, posture, calibration, telemetry, the stop) and the
+# choice of gait engine; the table has more (motion.*, ...).
+CORE_METHODS = {"status", "walk.start", "walk.stop", "walk.set", "gait.preset", "mode.set",
+                "head.set", "torque.set", "posture.set", "regulation.set",
+                "calibration.reload", "telemetry.subscribe", "telemetry.unsubscribe", "estop",
+                "gait.engine"}
 
 
-def test_the_table_has_the_methods_of_issue_7_and_the_gait_engine():
-    assert {m.name for m in method_table(TABLES)} == METHODS
+def test_the_table_has_the_core_methods():
+    assert CORE_METHODS <= {m.name for m in method_table(TABLES)}
 
 
 def test_every_daemon_method_has_darwinctl_words_and_the_server_ones_none():
@@ -69,7 +70,8 @@ def test_tables_missing_what_the_protocol_names_are_refused(change, problem):
 
 
 def test_the_client_tables_build_a_table_too():
-    assert {m.name for m in method_table(CLIENT_TABLES)} == METHODS
+    assert {m.name for m in method_table(CLIENT_TABLES)} == {m.name for m in
+                                                             method_table(TABLES)}
 
 
 def test_build_methods_binds_every_daemon_method_and_no_other():
@@ -85,6 +87,7 @@ def test_build_methods_binds_every_daemon_method_and_no_other():
 
 def test_the_readme_section_covers_every_method():
     doc = jsonrpc.markdown(method_table(TABLES))
-    for name in METHODS:
-        assert f"### `{name}`" in doc
-    assert doc.count("→ {") == doc.count("← {") == len(METHODS)
+    methods = method_table(TABLES)
+    for m in methods:
+        assert f"### `{m.name}`" in doc
+    assert doc.count("→ {") == doc.count("← {") == len(methods)

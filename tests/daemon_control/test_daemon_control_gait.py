@@ -8,27 +8,28 @@ import io
 
 import pytest
 
-from daemon_control_helpers import Rpc, RpcFailed, RunningDaemon, wait_for
 from darwind.control import ctl
-from darwind.control.jsonrpc import COMMAND_FAILED
+from darwind.control.ctl import Client
+from darwind.control.jsonrpc import COMMAND_FAILED, RpcError
 from darwind.gait import ENGINES
+from darwind.testing import Daemon, wait_for
 
 pytestmark = pytest.mark.e2e
 
 
-def darwinctl(daemon: RunningDaemon, *argv: str) -> tuple[int, str, str]:
+def darwinctl(daemon: Daemon, *argv: str) -> tuple[int, str, str]:
     out, err = io.StringIO(), io.StringIO()
     code = ctl.main(["--socket", daemon.socket, *argv], out=out, err=err)
     return code, out.getvalue(), err.getvalue()
 
 
-def stopped(rpc: Rpc) -> bool:
+def stopped(rpc: Client) -> bool:
     status = rpc.call("status")
     return not status["walking"] and status["stopped"]
 
 
 def test_darwinctl_gait_switches_while_standing_and_is_refused_while_walking(
-        daemon: RunningDaemon, rpc: Rpc) -> None:
+        daemon: Daemon, rpc: Client) -> None:
     assert rpc.call("status")["engine"] == "cpg"            # daemon.yaml's
     code, out, err = darwinctl(daemon, "gait", "zmp")
     assert code == 0, err
@@ -46,7 +47,7 @@ def test_darwinctl_gait_switches_while_standing_and_is_refused_while_walking(
     code, out, err = darwinctl(daemon, "gait", "cpg")
     assert code == ctl.EXIT_ERROR and out == ""
     assert "cannot switch gait engines while walking: the ZMP walker is walking" in err
-    with pytest.raises(RpcFailed) as refused:
+    with pytest.raises(RpcError) as refused:
         rpc.call("walk.set", {"omega": 5.0})
     assert refused.value.code == COMMAND_FAILED
     assert "omega is a parameter of the CPG, not of the ZMP walker in use" in \
@@ -58,7 +59,7 @@ def test_darwinctl_gait_switches_while_standing_and_is_refused_while_walking(
     wait_for(lambda: stopped(rpc), 15.0, "the ZMP walker to stop")
     code, out, err = darwinctl(daemon, "gait", "cpg")
     assert code == 0, err
-    with pytest.raises(RpcFailed) as refused:
+    with pytest.raises(RpcError) as refused:
         rpc.call("walk.set", {"lateral": 0.02})
     assert "the CPG cannot step sideways" in refused.value.message
     assert rpc.call("walk.set", {"compass": 8})["compass"] == 8.0
