@@ -22,7 +22,10 @@ One cycle, in order:
    IK; each leg that carries weight aimed against its servos' give (below); then the joint
    table's limits: a target past a limit is held at it and named in ``ZmpStep.clamped``; a foot
    beyond the leg's reach gets the leg straightened towards it (kinematics.reach_leg) and sets
-   ``ZmpStep.unreachable``. Nothing outside the limits is ever returned.
+   ``ZmpStep.unreachable``. Nothing outside the limits is ever returned; and no target moves
+   further in a cycle than an MX-28 turns at its no-load speed (55 rpm: 2.64 deg in 8 ms), so
+   that a step in the servos' give (the weight leaving a foot that lifts before the pendulum's
+   ZMP has reached the other) is followed as fast as a servo can, not asked faster.
 
 The servos' give: an MX-28 is a spring (servo_compliance deg per N m). A leg on the floor
 carries its share of the weight (all of it in single support; in double support shared by where
@@ -63,7 +66,7 @@ from darwind.robot.joints import leg_joint
 from darwind.robot.kinematics import Unreachable, leg_static_torques, reach_leg
 from darwind.settings.keys import Key
 from darwind.ticker import CYCLE_S
-from darwind.sim.physics.facts import TOTAL_MASS_KG
+from darwind.sim.physics.facts import MX28_NO_LOAD_RAD_S, TOTAL_MASS_KG
 from darwind.zmp.footsteps import LEFT, RIGHT, standing_feet
 from darwind.zmp.params import PARAMS, STANDING_ONLY
 from darwind.zmp.plan import WALK, Plan, midpoint
@@ -117,7 +120,8 @@ class ZmpWalker:
 
     __slots__ = ("_values", "_dt", "_gains", "_buf", "_head", "_n", "_ref_now", "_state",
                  "_err", "_k", "_plan", "_feet", "_walking", "_out", "_touchdown", "_stance_s",
-                 "_lo", "_hi", "_gd", "_offset", "_pendulum", "_ref_x", "_ref_y", "_posture")
+                 "_lo", "_hi", "_gd", "_offset", "_pendulum", "_ref_x", "_ref_y", "_posture",
+                 "_slew_deg")
 
     def __init__(self, params: Mapping[str, Value] | None = None, dt: float = CYCLE_S) -> None:
         """A walker standing still, for cycles of dt seconds; params default to PARAMS."""
@@ -125,6 +129,7 @@ class ZmpWalker:
             raise ValueError(f"dt must be a positive number of seconds, not {dt!r}")
         self._values: dict[str, Value] = check_params(params or {}, PARAMS, owner="ZMP")
         self._dt = dt
+        self._slew_deg = math.degrees(MX28_NO_LOAD_RAD_S) * dt
         names = [leg_joint(side, name) for side in SIDES for name in JOINTS]
         self._lo = [j.min_deg for j in names]
         self._hi = [j.max_deg for j in names]
@@ -364,6 +369,7 @@ class ZmpWalker:
                              cx + c2 * self._state[0][2], cy + c2 * self._state[1][2])
         if roll_boost:
             targets[N_JOINTS * piece.stance + _HIP_ROLL] += roll_boost  # type: ignore[union-attr]
+        self._slew(targets)
         self._limit(targets)
         out.time = t
         out.support = support
@@ -450,6 +456,15 @@ class ZmpWalker:
             raise ParamError(f"the standing posture puts {', '.join(self._out.clamped)} past "
                              f"its limit; change body_height, body_pitch or foot_spacing")
         return targets
+
+    def _slew(self, targets: list[float]) -> None:
+        """Hold every target within an MX-28's no-load turn of this cycle from the last one."""
+        most = self._slew_deg
+        for i, (value, last) in enumerate(zip(targets, self._out.targets)):
+            if value - last > most:
+                targets[i] = last + most
+            elif last - value > most:
+                targets[i] = last - most
 
     def _limit(self, targets: list[float]) -> None:
         """Hold every target within its joint's limits, name the ones held, and publish them."""

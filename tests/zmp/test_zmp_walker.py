@@ -65,7 +65,7 @@ def test_any_command_in_range_keeps_every_target_inside_its_limits(vx, vy, vyaw)
         targets = np.array(out.targets)
         assert out.clamped == () and not out.unreachable
         assert np.all(targets >= LO) and np.all(targets <= HI)
-        assert np.max(np.abs(targets - previous)) < fastest
+        assert np.max(np.abs(targets - previous)) <= fastest + 1e-9
         previous = targets
 
 
@@ -87,19 +87,18 @@ def test_a_target_past_a_limit_is_held_at_it_and_named() -> None:
 
 def test_a_foot_out_of_reach_straightens_its_leg_towards_it_and_says_so() -> None:
     """Long steps from a tall stance put the trailing foot out of the leg's reach: that leg
-    straightens towards it (its knee near 0 while the output reports it), every target finite
-    and within limits."""
+    straightens towards it (its knee reaching 0 while the output reports it, as fast as a servo
+    turns), every target finite and within limits."""
     walker = ZmpWalker({"body_height": 0.335, "vx": 0.14, "max_step_x": 0.1})
     walker.start()
-    flagged = 0
+    straightest = []
     knees = [JOINT_NAMES.index("l_knee"), JOINT_NAMES.index("r_knee")]
     for out in _run(walker, 6.0):
         targets = np.array(out.targets)
         assert np.all(np.isfinite(targets)) and np.all(targets >= LO) and np.all(targets <= HI)
         if out.unreachable:
-            flagged += 1
-            assert min(abs(targets[i]) for i in knees) < 3.0
-    assert flagged
+            straightest.append(min(abs(targets[i]) for i in knees))
+    assert straightest and min(straightest) < 3.0
 
 
 def test_commands_out_of_range_are_refused_and_change_nothing() -> None:
