@@ -60,9 +60,12 @@ Callback = Callable[["Rig"], bool]   # True ends the run after this cycle
 
 
 def sim_options(*, slope_deg: float = 0.0, ball: tuple[float, float] | None = None,
-                seed: int = 0, physics: bool = True) -> dict[str, list[str]]:
+                seed: int = 0, physics: bool = True, fall: str | None = None
+                ) -> dict[str, list[str]]:
     """The simulator options (as `--sim-options` spells them) of the rig's robot."""
     options = {"physics": ["on" if physics else "off"], "power": ["on"], "seed": [str(seed)]}
+    if fall is not None:
+        options["fall"] = [fall]
     if slope_deg:
         options["slope"] = [f"{slope_deg:g}"]
     if ball is not None:
@@ -75,35 +78,45 @@ def with_preset(config: DaemonConfig, preset: str) -> DaemonConfig:
     return dataclasses.replace(config, gait=dataclasses.replace(config.gait, preset=preset))
 
 
+def with_engine(config: DaemonConfig, engine: str) -> DaemonConfig:
+    """`config` with the gait engine the daemon starts with (daemon.yaml gait.engine)."""
+    return dataclasses.replace(config, gait=dataclasses.replace(config.gait, engine=engine))
+
+
 class Rig:
     """The daemon's loop on the physics robot, on a simulated clock; see the module docstring.
 
-    `preset` is the CPG table the daemon starts with (default: the configuration's, Table 2);
-    `slope_deg`, `ball` and `seed` place the physics robot's scene; `variant` gives its body
+    `preset` is the CPG table the daemon starts with (default: the configuration's, Table 2),
+    `engine` the gait engine it walks with ("cpg" or "zmp"; default: the configuration's, the
+    CPG); `slope_deg`, `ball` and `seed` place the physics robot's scene; `variant` gives its body
     other values of its uncertain parameters (darwind.sim.physics.ranges). `physics=False` gives the
     kinematic robot instead (no body, no truth, no camera): the daemon on a simulated clock for
-    tests that need no physics.
+    tests that need no physics; `fall` ("forward@T", the simulator's fall fault) tips that
+    robot's IMU over at T s.
     """
 
-    def __init__(self, preset: str | None = None, *, slope_deg: float = 0.0,
+    def __init__(self, preset: str | None = None, *, engine: str | None = None,
+                 slope_deg: float = 0.0,
                  ball: tuple[float, float] | None = None, seed: int = 0, physics: bool = True,
                  config: DaemonConfig | None = None, calibration: Any = None,
-                 variant: Variant | None = None) -> None:
+                 variant: Variant | None = None, fall: str | None = None) -> None:
         config = config if config is not None else load_config()
         if preset is not None:
             config = with_preset(config, preset)
+        if engine is not None:
+            config = with_engine(config, engine)
         self.clock = ManualClock(0.0)
         sim = config_from_options(sim_options(slope_deg=slope_deg, ball=ball, seed=seed,
-                                              physics=physics))
-        self.robot: SimulatedRobot = SimulatedRobot(
-            sim, start=self.clock(), body=_crouched(sim, variant) if physics else None)
-        self._truth: PhysicsBody | None = self.robot.body.body if physics else None
+                                              physics=physics, fall=fall))
+        backend = _crouched(sim, variant) if physics else None
+        self.robot: SimulatedRobot = SimulatedRobot(sim, start=self.clock(), body=backend)
+        self._truth: PhysicsBody | None = backend.body if backend is not None else None
         self.each_cycle: list[Callback] = []
         self.camera: HeadCamera | None = None
         args = build_parser().parse_args(["run", "--port", PORT_URL, "--no-socket"])
         self.daemon: Daemon = Daemon(args, config, calibration if calibration is not None
                                      else load_calibration(), clock=self.clock,
-                                     sleep=self.clock.advance)
+                                     sleep=self.clock.sleep)
         try:
             bus = self.daemon.open(clock=self.clock, robot=self.robot)
             self.loop: Loop = self.daemon.start_robot(bus)

@@ -94,7 +94,8 @@ def _codes(thresholds: BallThresholds) -> _MaskCodes:
 
 def _check(image: np.ndarray) -> None:
     if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
-        raise ValueError(f"expected a BGR uint8 image of shape (H, W, 3), got {image.dtype} {image.shape}")
+        raise ValueError(f"expected a BGR uint8 image of shape (H, W, 3), "
+                         f"got {image.dtype} {image.shape}")
 
 
 def _hsv_mask(hsv: np.ndarray, codes: _MaskCodes) -> np.ndarray:

@@ -22,7 +22,10 @@ One cycle, in order:
    IK; each leg that carries weight aimed against its servos' give (below); then the joint
    table's limits: a target past a limit is held at it and named in ``ZmpStep.clamped``; a foot
    beyond the leg's reach gets the leg straightened towards it (kinematics.reach_leg) and sets
-   ``ZmpStep.unreachable``. Nothing outside the limits is ever returned.
+   ``ZmpStep.unreachable``. Nothing outside the limits is ever returned; and no target moves
+   further in a cycle than an MX-28 turns at its no-load speed (55 rpm: 2.64 deg in 8 ms), so
+   that a step in the servos' give (the weight leaving a foot that lifts before the pendulum's
+   ZMP has reached the other) is followed as fast as a servo can, not asked faster.
 
 The servos' give: an MX-28 is a spring (servo_compliance deg per N m). A leg on the floor
 carries its share of the weight (all of it in single support; in double support shared by where
@@ -63,7 +66,7 @@ from darwind.robot.joints import leg_joint
 from darwind.robot.kinematics import Unreachable, leg_static_torques, reach_leg
 from darwind.settings.keys import Key
 from darwind.ticker import CYCLE_S
-from darwind.sim.physics.facts import TOTAL_MASS_KG
+from darwind.sim.physics.facts import MX28_NO_LOAD_RAD_S, TOTAL_MASS_KG
 from darwind.zmp.footsteps import LEFT, RIGHT, standing_feet
 from darwind.zmp.params import PARAMS, STANDING_ONLY
 from darwind.zmp.plan import WALK, Plan, midpoint
@@ -117,7 +120,8 @@ class ZmpWalker:
 
     __slots__ = ("_values", "_dt", "_gains", "_buf", "_head", "_n", "_ref_now", "_state",
                  "_err", "_k", "_plan", "_feet", "_walking", "_out", "_touchdown", "_stance_s",
-                 "_lo", "_hi", "_gd", "_offset", "_pendulum", "_ref_x", "_ref_y", "_posture")
+                 "_lo", "_hi", "_gd", "_offset", "_pendulum", "_ref_x", "_ref_y", "_posture",
+                 "_slew_deg")
 
     def __init__(self, params: Mapping[str, Value] | None = None, dt: float = CYCLE_S) -> None:
         """A walker standing still, for cycles of dt seconds; params default to PARAMS."""
@@ -125,6 +129,7 @@ class ZmpWalker:
             raise ValueError(f"dt must be a positive number of seconds, not {dt!r}")
         self._values: dict[str, Value] = check_params(params or {}, PARAMS, owner="ZMP")
         self._dt = dt
+        self._slew_deg = math.degrees(MX28_NO_LOAD_RAD_S) * dt
         names = [leg_joint(side, name) for side in SIDES for name in JOINTS]
         self._lo = [j.min_deg for j in names]
         self._hi = [j.max_deg for j in names]
@@ -177,11 +182,19 @@ class ZmpWalker:
 
     def set_walk(self, compass: float, turn: float, lateral: float = 0.0) -> None:
         """The common walk command (darwind.gait): compass and turn in the CPG's degrees,
-        mapped to vx and vyaw; lateral is vy in m/s. Out of range is refused, nothing changed."""
-        vx = check_param(PARAMS, "vx", compass * COMPASS_M_S_PER_DEG, owner="ZMP")
-        vyaw = check_param(PARAMS, "vyaw", turn * TURN_DEG_S_PER_DEG, owner="ZMP")
-        vy = check_param(PARAMS, "vy", lateral, owner="ZMP")
-        self._values.update(vx=vx, vy=vy, vyaw=vyaw)
+        mapped to vx and vyaw; lateral is vy in m/s. Out of range is refused, naming the
+        command and what it maps to; nothing is changed then. (The speeds are rounded to 1e-9,
+        so that walk_command's values given back land on the same speeds, the limits too.)"""
+        speeds = {}
+        for word, value, name, scale in (("compass", compass, "vx", COMPASS_M_S_PER_DEG),
+                                         ("turn", turn, "vyaw", TURN_DEG_S_PER_DEG),
+                                         ("lateral", lateral, "vy", 1.0)):
+            try:
+                speeds[name] = check_param(PARAMS, name, round(value * scale, 9), owner="ZMP")
+            except (ParamError, TypeError) as exc:
+                maps = f" (the ZMP walker's {name} = {scale:g} x {word})" if scale != 1.0 else ""
+                raise ParamError(f"{word} {value!r}{maps}: {exc}") from None
+        self._values.update(speeds)
 
     def walk_command(self) -> tuple[float, float, float]:
         """(compass, turn, lateral) of the command in force, in set_walk's units."""
@@ -337,7 +350,8 @@ class ZmpWalker:
                 a, z = piece.start, piece.target
                 dyaw = math.remainder(z.yaw - a.yaw, 2.0 * pi)  # type: ignore[union-attr]
                 swing_pose = (a.x + (z.x - a.x) * f, a.y + (z.y - a.y) * f,  # type: ignore
-                              piece.height * 0.5 * (1.0 - cos(2.0 * pi * s)), a.yaw + dyaw * f)
+                              piece.height * 0.5 * (1.0 - cos(2.0 * pi * s)),
+                              a.yaw + dyaw * f)  # type: ignore[union-attr]
                 support = SIDES[piece.stance]
                 roll_boost = float(self._values["support_hip_roll"]) * sin(pi * s)
                 out.phases[piece.swing] = -HALF_PI + pi * s
@@ -351,10 +365,11 @@ class ZmpWalker:
             out.phases[piece.stance] = self._stance_phase(piece.stance, t, landed)
         cx, cy = self._state[0][0], self._state[1][0]
         c2 = self._pendulum[5]
-        targets = self._legs(cx, cy, swing_pose, piece.swing if swing_pose else -1,
+        targets = self._legs(cx, cy, swing_pose, piece.swing if swing_pose and piece else -1,
                              cx + c2 * self._state[0][2], cy + c2 * self._state[1][2])
         if roll_boost:
             targets[N_JOINTS * piece.stance + _HIP_ROLL] += roll_boost  # type: ignore[union-attr]
+        self._slew(targets)
         self._limit(targets)
         out.time = t
         out.support = support
@@ -441,6 +456,15 @@ class ZmpWalker:
             raise ParamError(f"the standing posture puts {', '.join(self._out.clamped)} past "
                              f"its limit; change body_height, body_pitch or foot_spacing")
         return targets
+
+    def _slew(self, targets: list[float]) -> None:
+        """Hold every target within an MX-28's no-load turn of this cycle from the last one."""
+        most = self._slew_deg
+        for i, (value, last) in enumerate(zip(targets, self._out.targets)):
+            if value - last > most:
+                targets[i] = last + most
+            elif last - value > most:
+                targets[i] = last - most
 
     def _limit(self, targets: list[float]) -> None:
         """Hold every target within its joint's limits, name the ones held, and publish them."""

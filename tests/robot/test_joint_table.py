@@ -6,7 +6,7 @@ from darwind.cpg import conventions as cpg
 from darwind.robot import joints
 from darwind.robot.joints import BY_ID, BY_NAME, CPG_TARGET_JOINTS, JOINTS, joint, leg_joint
 
-# ROBOTIS Walking.cpp `dir` (reference §4, "Walk dir"): IK angle -> servo counts.
+# ROBOTIS Walking.cpp `dir` (docs/robot.md, Joints, "Walking dir"): IK angle -> servo counts.
 WALKING_DIR = {"r_hip_yaw": -1, "r_hip_roll": -1, "r_hip_pitch": 1, "r_knee": 1,
                "r_ankle_pitch": -1, "r_ankle_roll": 1, "l_hip_yaw": -1, "l_hip_roll": -1,
                "l_hip_pitch": -1, "l_knee": -1, "l_ankle_pitch": 1, "l_ankle_roll": 1}
@@ -50,15 +50,16 @@ def test_leg_directions_follow_robotis_walking_through_our_conventions():
 
 @pytest.mark.parametrize("leg", ["hip_roll", "hip_pitch", "knee", "ankle_pitch", "ankle_roll"])
 def test_mirrored_leg_joints_have_mirrored_limits_in_joint_space(leg):
-    r, l = BY_NAME["r_" + leg], BY_NAME["l_" + leg]
-    assert r.min_deg == pytest.approx(l.min_deg, abs=6)
-    assert r.max_deg == pytest.approx(l.max_deg, abs=6)
+    r, left = BY_NAME["r_" + leg], BY_NAME["l_" + leg]
+    assert r.min_deg == pytest.approx(left.min_deg, abs=6)
+    assert r.max_deg == pytest.approx(left.max_deg, abs=6)
 
 
 def test_hip_yaw_is_one_sense_for_both_legs():
-    r, l = BY_NAME["r_hip_yaw"], BY_NAME["l_hip_yaw"]
-    assert r.direction == l.direction
-    assert r.min_deg == pytest.approx(-l.max_deg, abs=6)   # one's toes-in is the other's toes-out
+    r, left = BY_NAME["r_hip_yaw"], BY_NAME["l_hip_yaw"]
+    assert r.direction == left.direction
+    # one leg's toes-in is the other's toes-out
+    assert r.min_deg == pytest.approx(-left.max_deg, abs=6)
 
 
 def test_physical_ranges_sit_on_the_sides_the_conventions_say():

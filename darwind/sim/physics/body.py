@@ -1,6 +1,6 @@
 """PhysicsBody: the DARwIn-OP in MuJoCo, commanded and read in the units of its bus devices.
 
-What the simulated bus's devices will serve from it (darwind/sim/devices.py holds the register
+What the simulated bus's devices will serve from it (darwind/sim/devices/ holds the register
 semantics; this is the body behind them):
 
 - servos, by ID 1..20 (darwind.robot.joints): ``step(dt, goals, p_gains, torque_enable,
@@ -19,7 +19,7 @@ semantics; this is the body behind them):
 - CM-730 IMU: ``imu_counts()`` -> darwind.robot.sensors.ImuCounts, 10-bit words centred at 512:
   accelerometer 128 counts per g (+/-4 g), gyro 1/SensorModel.gyro_dps_per_count counts per deg/s
   (calibration/default.yaml's 0.9765625 deg/s per count, +/-500 deg/s), each axis with a fixed
-  bias drawn once from the seed and fresh Gaussian noise per read. Axes are facts.ACCEL_AXES and
+  bias drawn once from its seed and fresh Gaussian noise per read. Axes are facts.ACCEL_AXES and
   facts.GYRO_AXES (Webots'): upright and still, accel Z reads 512 + 128, and accel Y falls below
   512 when the trunk pitches forward, as darwind.behaviour.fall expects; gyro Y is the pitch rate
   and gyro X the roll rate (the framework's FB_GYRO and RL_GYRO), right-handed about the gyro's
@@ -391,7 +391,8 @@ class PhysicsBody:
         the floor, the lower of the four of each (negative: pressed into the soft floor)."""
         slope = math.radians(self.scene.slope_deg)
         normal = np.array([-math.sin(slope), 0.0, math.cos(slope)])
-        toes, heels = [], []
+        toes: list[float] = []
+        heels: list[float] = []
         for geom in self._feet:
             rot, centre = self.data.geom_xmat[geom].reshape(3, 3), self.data.geom_xpos[geom]
             for corner in self._box_corners(geom):
