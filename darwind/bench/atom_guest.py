@@ -322,6 +322,8 @@ def _render_figures(ns: float, frames: int = 30) -> Iterator[dict]:
     from darwind.vision.sources import open_source
     for camera in (CAMERA, "synthetic"):
         source = open_source(camera)
+        if source is None:
+            raise ValueError(f"camera {camera!r} opened no frame source")
         source.read()
         costs = []
         for _ in range(frames):

@@ -135,7 +135,7 @@ def install(profile: Profile) -> None:
             return run(self, *args, **kwargs)
         finally:
             profile.thread = None
-    Loop.run = running
+    setattr(Loop, "run", running)
     gc.callbacks.append(profile.on_gc)
 
 
@@ -151,7 +151,7 @@ def install_cprofile(profiler: cProfile.Profile) -> None:
             return run(self, *args, **kwargs)
         finally:
             profiler.disable()
-    Loop.run = running
+    setattr(Loop, "run", running)
 
 
 def summarise(dump: dict, first: int, last: int, ns_per_instruction: float = 1.0) -> dict:

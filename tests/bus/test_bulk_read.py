@@ -97,13 +97,14 @@ def test_a_silent_device_that_stalls_the_chain_costs_the_others_one_cycle():
 
 
 def test_once_a_silent_devices_slot_has_passed_the_rest_of_the_chain_is_not_waited_for():
-    # Device delays of 2 ms each make the whole chain's deadline 50 ms, the second slot's 7 ms.
+    # Device delays of 20 ms each make the whole chain's deadline about 0.5 s and the second
+    # slot's about 45 ms: a busy machine that wakes the reader tens of ms late still shows it.
     fake, port = robot(after_silent="stall")
     fake.devices[2].silent = True
-    bus = Bus(port, latency=0.002, return_delay=0.002)
+    bus = Bus(port, latency=0.002, return_delay=0.02)
     request = BulkRead(ENTRIES, demote_silent=False)
     whole = full_timeout(bus, request)
-    assert whole > 0.045
+    assert whole > 0.45
     result = bus.bulk_read(request)
     assert set(result.faults()) == set(request.ids[1:])
     assert result[1] == expected_data(fake, 1, 36, 2)
