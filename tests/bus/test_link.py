@@ -61,8 +61,8 @@ def test_a_short_read_waits_in_the_kernel_for_the_rest(pty_pair):
     link = link_for(port)
     os.write(master, b"abc")
     later = threading.Timer(0.05, os.write, (master, b"defgh"))
+    wall, cpu = time.monotonic(), time.thread_time()   # before the timer starts counting
     later.start()
-    wall, cpu = time.monotonic(), time.thread_time()
     got = link.read(8, 5.0)
     wall, cpu = time.monotonic() - wall, time.thread_time() - cpu
     later.join()
