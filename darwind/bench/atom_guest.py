@@ -28,7 +28,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import struct
 import subprocess
 import sys
 import tempfile
@@ -39,6 +38,7 @@ from typing import Callable, Iterator
 import numpy as np
 
 from darwind.bench import atom_walk
+from darwind.bench.atom_elf import count_loop_elf
 from darwind.bench.atom_walk import PORT, _pct, _read
 # The test camera: the synthetic ball without sensor noise and blur, whose rendering alone would
 # cost more than the detector (figure synthetic_render_instructions_*: the robot's camera costs a
@@ -222,34 +222,6 @@ def link_figures(out: str, transactions: int = 300) -> Iterator[dict]:
 
 
 # ---- the clock's calibration -----------------------------------------------------------------
-
-def count_loop_elf(n: int) -> bytes:
-    """A static i386 Linux executable that runs exactly 2·n + 4 instructions and exits 0."""
-    if not 1 <= n < 2**32:
-        raise ValueError(f"loop count {n} must be in 1..2^32-1")
-    return _elf(b"\xb9" + struct.pack("<I", n)      # mov ecx, n
-                + b"\x49"                           # l: dec ecx
-                + b"\x75\xfd"                       # jnz l
-                + b"\x31\xdb"                       # xor ebx, ebx
-                + b"\xb8\x01\x00\x00\x00"           # mov eax, 1 (exit)
-                + b"\xcd\x80")                      # int 0x80
-
-
-def spin_elf() -> bytes:
-    """A static i386 Linux executable that spins until killed (``l: jmp l``)."""
-    return _elf(b"\xeb\xfe")
-
-
-def _elf(code: bytes) -> bytes:
-    """The smallest static i386 ELF that loads `code` at 0x08048054 and runs it."""
-    base, header, phdr = 0x08048000, 52, 32
-    size = header + phdr + len(code)
-    ident = b"\x7fELF\x01\x01\x01" + bytes(9)   # 32-bit, little-endian, version 1, System V
-    elf = ident + struct.pack("<HHIIIIIHHHHHH", 2, 3, 1, base + header + phdr, header, 0, 0,
-                              header, phdr, 1, 0, 0, 0)
-    elf += struct.pack("<IIIIIIII", 1, 0, base, base, size, size, 5, 0x1000)  # PT_LOAD, R+X
-    return elf + code
-
 
 def _time_run(path: str) -> float:
     """Guest seconds one run of the program at path takes, start to exit."""

@@ -35,6 +35,8 @@ from typing import Any, Callable, Iterator
 
 import numpy as np
 
+from darwind.bench.atom_elf import spin_elf
+
 PORT = "/dev/cm730"
 SOCKET = "/run/darwind/control.sock"
 SETTLE_S = 2.5
@@ -97,7 +99,6 @@ def _peak_rss_mb(pid: int | None) -> float | None:
 
 def start_spinner(out: str) -> subprocess.Popen:
     """The idle-priority spinner that keeps the guest busy (see the module's docstring)."""
-    from darwind.bench.atom_guest import spin_elf
     path = os.path.join(out, ".spin")
     with open(path, "wb") as f:
         f.write(spin_elf())

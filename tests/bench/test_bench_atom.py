@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from darwind.bench import atom
-from darwind.bench.atom_guest import count_loop_elf
+from darwind.bench.atom_elf import count_loop_elf
 from darwind.bench.atom_profile import summarise
 from darwind.bench.atom_walk import Walk, figures
 from darwind.telemetry.record import DTYPE
