@@ -19,11 +19,11 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Collection, Mapping
 
 from darwind.behaviour.ball_follow import BallFollowConfig
 from darwind.behaviour.battery import BatteryConfig
-from darwind.behaviour.buttons import ButtonConfig
+from darwind.behaviour.buttons import MOTION_ENTRY, ButtonConfig, unknown_motions
 from darwind.behaviour.fall import FallThresholds
 from darwind.behaviour.leds import PANEL_PATTERNS, LedConfig
 from darwind.cpg.params import preset_names
@@ -35,8 +35,8 @@ from darwind.feet import FEET_SETTINGS
 from darwind.robot.joints import BY_NAME
 from darwind.settings import files
 from darwind.settings.keys import Key
-from darwind.settings.tree import (Cells, Choice, IntList, Items, Number, Record, SettingsError,
-                                   Text, Value, setting)
+from darwind.settings.tree import (Cells, Choice, IntList, Items, Number, Origin, Problem,
+                                   Record, SettingsError, Text, Value, setting)
 
 
 class ConfigError(SettingsError):
@@ -54,6 +54,19 @@ class OffChoice(Choice):
 
     def check(self, value: Any, path: Any, raw: Any, ctx: Any) -> Any:
         return super().check("off" if value is False else value, path, raw, ctx)
+
+
+class MenuEntry(Choice):
+    """A behaviour mode for the buttons' menu, or ``motion:NAME``; that NAME is a motion the
+    daemon checks once it has loaded the motion files (`check_menu`)."""
+
+    def describe(self) -> str:
+        return super().describe() + f", or '{MOTION_ENTRY}NAME' (a motion)"
+
+    def check(self, value: Any, path: Any, raw: Any, ctx: Any) -> Any:
+        if isinstance(value, str) and value.startswith(MOTION_ENTRY) and value[len(MOTION_ENTRY):]:
+            return value
+        return super().check(value, path, raw, ctx)
 
 
 @dataclass(frozen=True, slots=True)
@@ -209,9 +222,10 @@ class ButtonsSection:
                                 "this long to count")
     long_press_s: float = setting(Number(float, 0.5, 10.0, "s"), "START held this long: the "
                                   "safe state, like estop")
-    modes: tuple = setting(Items(Choice(USER_MODES), 1, len(PANEL_PATTERNS)), "what MODE "
+    modes: tuple = setting(Items(MenuEntry(USER_MODES), 1, len(PANEL_PATTERNS)), "what MODE "
                            "cycles through, the first selected at start-up and after a stop; "
-                           "START starts or stops the one selected")
+                           "START starts or stops the one selected (motion:NAME: plays motion "
+                           "NAME once)")
 
     def problems(self) -> list[tuple[tuple[str, ...], str]]:
         """Cross-key rules: a long press is longer than the debounce, each mode listed once."""
@@ -356,3 +370,16 @@ def write_overrides(path: str | os.PathLike, updates: Mapping[str, Any],
     rest; nothing is written unless the result loads. Returns the file's new tree."""
     return files.write_overrides(path, updates, default, SCHEMA, ConfigError)
 
+
+
+def check_menu(config: DaemonConfig, motions: Collection[str],
+               path: str | os.PathLike | None = None) -> None:
+    """Refuse a menu entry ``motion:NAME`` (buttons.modes) whose NAME is none of `motions`, the
+    motions loaded (the shipped ones and motion.files), naming the known ones. `path` is the
+    file that was merged over the defaults, where such an entry was written."""
+    unknown = unknown_motions(config.buttons.modes, motions)
+    if unknown:
+        raise ConfigError([Problem(
+            "buttons.modes", f"{', '.join(unknown)} {'names' if len(unknown) == 1 else 'name'} "
+            f"no motion; the motions are {', '.join(sorted(motions)) or 'none'} (the shipped "
+            "ones and motion.files)", Origin(os.fspath(DEFAULT_PATH if path is None else path)))])

@@ -32,7 +32,7 @@ from typing import TYPE_CHECKING, Any, Callable
 from darwind import __version__
 from darwind.bus import Bus, BusError, PortGone, open_port
 from darwind.bus.port import port_latency_timer
-from darwind.config import ConfigError, DaemonConfig, load_config
+from darwind.config import ConfigError, DaemonConfig, check_menu, load_config
 from darwind.control.server import ControlServer, ServerError, socket_path
 from darwind.loop import Loop
 from darwind.mailbox import Inbox, Latest
@@ -174,6 +174,7 @@ class Daemon:
         self.calibration = calibration
         # every motion file checked now: a bad one stops the daemon before anything moves
         self.motions = load_motions([*shipped_paths(), *config.motion.files]).motions
+        check_menu(config, self.motions, args.config)   # a motion:NAME the buttons would play
         self.sim: SimChoice | None = None
         self._sim_dir: str | None = None
         self._simulated: SimulatedRobot | None = None   # the robot behind a dxlsim:// port

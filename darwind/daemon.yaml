@@ -58,6 +58,9 @@ buttons:                 # the CM-730's MODE and START, as the ROBOTIS demo uses
   debounce_s: 0.03       # the firmware reads the contacts raw; 30 ms of bounce is typical
   long_press_s: 2.0      # START held this long: the safe state, like estop
   modes: [idle, walk, ball_follow]   # MODE cycles these; the back panel shows which
+  # an entry may be a motion, motion:NAME (no space after the colon): START plays it once from
+  # where the robot stands (not while walking), START again or MODE stops it where it is;
+  # NAME must be a shipped motion or one of motion.files, e.g. [idle, walk, motion:walk_ready]
 leds:                    # the CM-730's LEDs; colours are [red, green, blue], 0..255
   enabled: true
   ready: [0, 255, 0]     # eyes: standing ready (blinking while standing up)

@@ -32,7 +32,7 @@ from darwind.behaviour.ball_follow import BallFollowConfig, BallFollower
 from darwind.behaviour.battery import CLEARED, TRIPPED, BatteryConfig, BatteryMonitor
 from darwind.behaviour.buttons import (BEGIN, BUSY, EVENTS as BUTTON_EVENTS, MODE as MODE_PRESS,
                                        STAND_UP, START_LONG, STOP, ButtonConfig, Buttons,
-                                       ModeMenu, start_action)
+                                       ModeMenu, menu_motion, start_action)
 from darwind.behaviour.fall import NONE as NOT_FALLEN, FallDetector, FallThresholds
 from darwind.behaviour.head import HeadConfig, HeadTracker, clamp
 from darwind.behaviour.leds import LedConfig, Leds, eye_state
@@ -506,7 +506,9 @@ class Loop:
 
     def _start_pressed(self) -> None:
         selected = self.menu.selected
-        action = start_action(selected, self.mode, self.gait.walking)
+        motion = menu_motion(selected)
+        action = start_action(selected, self.mode, self.gait.walking,
+                              self.player.busy and not self.player.getting_up)
         if action == BUSY:
             raise CommandError("the robot is still standing up; press again when it stands")
         if action == STAND_UP:
@@ -514,11 +516,16 @@ class Loop:
             self.set_mode("idle")
         elif action == STOP:
             log.info("button start: stopping %s", selected)
-            self.set_mode("idle")
+            if motion is not None:          # where it is, as MODE stops it
+                self.stop_motion(brake=True)
+            else:
+                self.set_mode("idle")
         else:
             assert action == BEGIN
             log.info("button start: %s", selected)
-            if selected == "walk":
+            if motion is not None:
+                self.play_motion(motion)    # refused while walking, as motion.play is
+            elif selected == "walk":
                 self.walk_start()           # refused here, not after a mode change
                 if self.mode != "walk":
                     self.set_mode("walk")

@@ -14,13 +14,18 @@ was not heard: the last reading holds) and returns the cycle's event, one of EVE
 - The menu (`ModeMenu`): MODE steps to the next mode, wrapping; while something runs, MODE stops
   it and goes back to the first mode, as the ROBOTIS demo's StatusCheck::Check does. What START
   does with the selected mode is `start_action`'s decision.
+- A menu entry is a behaviour mode or ``motion:NAME``, a motion START plays once (the demo's
+  MOTION mode plays its action pages the same way); `menu_motion` tells them apart and
+  `unknown_motions` finds the entries that name no motion, for the daemon to refuse at load.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Collection
 
 NONE, MODE, START, START_LONG = range(4)
+MOTION_ENTRY = "motion:"   # a menu entry "motion:NAME" plays motion NAME
 EVENTS = ("none", "mode", "start", "start_long")   # by code, as telemetry names them
 
 
@@ -129,19 +134,33 @@ class ModeMenu:
         return False
 
 
+def menu_motion(entry: str) -> str | None:
+    """The motion a menu entry plays ("motion:wave": "wave"), or None for a behaviour mode."""
+    return entry[len(MOTION_ENTRY):] if entry.startswith(MOTION_ENTRY) else None
+
+
+def unknown_motions(modes: tuple[str, ...], motions: Collection[str]) -> list[str]:
+    """The menu's ``motion:NAME`` entries whose NAME is none of `motions`."""
+    return [entry for entry in modes
+            if (name := menu_motion(entry)) is not None and name not in motions]
+
+
 # What a START press does (start_action's answers).
 STAND_UP, BUSY, BEGIN, STOP = "stand_up", "busy", "start", "stop"
 
 
-def start_action(selected: str, mode: str, walking: bool) -> str:
+def start_action(selected: str, mode: str, walking: bool, playing: bool = False) -> str:
     """What a short START press does with the `selected` mode while the robot is in `mode`
-    (walking or not): STAND_UP out of the safe state, BUSY while it stands up, STOP if the
-    selected mode is the one running (walk: while it walks), else BEGIN it ("idle" begun is a
-    stop of whatever runs)."""
+    (walking or not; `playing`: a motion plays, not a get-up): STAND_UP out of the safe state,
+    BUSY while it stands up, STOP if the selected mode is the one running (walk: while it
+    walks; a motion entry: while a motion plays, which its links may have moved on from), else
+    BEGIN it ("idle" begun is a stop of whatever runs)."""
     if mode == "safe":
         return STAND_UP
     if mode == "starting":
         return BUSY
+    if menu_motion(selected) is not None:
+        return STOP if mode == "motion" and playing else BEGIN
     if selected != "idle" and mode == selected and (walking or selected != "walk"):
         return STOP
     return BEGIN

@@ -11,7 +11,8 @@ import pytest
 from darwind.behaviour.battery import (CLEARED, STEADY, TRIPPED, BatteryConfig,
                                        BatteryMonitor)
 from darwind.behaviour.buttons import (BEGIN, BUSY, MODE, NONE, STAND_UP, START, START_LONG,
-                                       STOP, ButtonConfig, Buttons, ModeMenu, start_action)
+                                       STOP, ButtonConfig, Buttons, ModeMenu, menu_motion,
+                                       start_action, unknown_motions)
 from darwind.behaviour.leds import (BLINK_S, CUTOFF, FAULT, PANEL_PATTERNS, READY, SAFE,
                                     STARTING, WALKING, LedConfig, Leds, colour, eye_state)
 from protocol.tables.cm730 import CM730
@@ -92,6 +93,25 @@ def test_the_menu_cycles_and_mode_while_running_stops_and_goes_back_to_the_first
     ("ball_follow", "starting", False, BUSY)])
 def test_what_start_does(selected: str, mode: str, walking: bool, action: str) -> None:
     assert start_action(selected, mode, walking) == action
+
+
+@pytest.mark.parametrize("mode, walking, playing, action", [
+    ("idle", False, False, BEGIN),       # plays it
+    ("walk", False, False, BEGIN),       # from a stopped walk too (a walking one refuses)
+    ("motion", False, True, STOP),       # START again: stopped where it is
+    ("motion", False, False, BEGIN),     # a get-up, not a motion: refused as a play would be
+    ("walk", True, False, BEGIN),        # refused by the play: not while walking
+    ("safe", False, False, STAND_UP), ("starting", False, False, BUSY)])
+def test_what_start_does_with_a_motion_entry(mode: str, walking: bool, playing: bool,
+                                             action: str) -> None:
+    assert start_action("motion:wave", mode, walking, playing) == action
+
+
+def test_a_motion_entry_names_its_motion_and_unknown_ones_are_found() -> None:
+    assert menu_motion("motion:wave") == "wave" and menu_motion("walk") is None
+    modes = ("idle", "motion:wave", "walk", "motion:bow")
+    assert unknown_motions(modes, {"wave", "getup_front"}) == ["motion:bow"]
+    assert unknown_motions(modes, {"wave", "bow"}) == []
 
 
 # ---- LEDs -------------------------------------------------------------------------------------

@@ -166,3 +166,65 @@ def test_the_battery_cutoff_stops_crouches_switches_torque_off_and_refuses_to_wa
     assert "the cut-off is over" in log
     assert records["mode"][-1] == MODE_CODE["idle"] and not records["faults"][-1] & \
         FAULT_BITS["battery_cutoff"]
+
+
+WAVE = """\
+wave:
+  doc: raise the right arm sideways, slowly
+  poses:
+    - play_s: 1.0
+      joints: {r_shoulder_pitch: 0.0, r_shoulder_roll: 30.0, r_elbow: 0.0}
+    - play_s: 3.0
+      joints: {r_shoulder_roll: 70.0}
+"""
+ROLL = 2                 # r_shoulder_roll, ID 3: its column in the records' targets
+
+
+def test_start_plays_a_motion_from_the_menu_and_start_again_or_mode_stops_it(
+        tmp_path: Path) -> None:
+    (tmp_path / "wave.yaml").write_text(WAVE)
+    config = {**FAST_START, "motion": {"files": [str(tmp_path / "wave.yaml")]},
+              "buttons": {"modes": ["idle", "walk", "motion:wave"]}}
+    t = FIRST_PRESS_S
+    presses = [f"MODE@{t}", f"MODE@{t + 1}", f"START@{t + 2}", f"START@{t + 3.5}",
+               f"START@{t + 5}", f"START@{t + 13}", f"MODE@{t + 14.5}"]
+    launched = time.monotonic()
+    with sim_bus(*[a for p in presses for a in ("--press", p)], realtime=True) as robot, \
+            daemon(tmp_path, port=robot.path, config=config) as running:
+        standing_in_time(launched)
+        records = running.wait_records(
+            lambda r: r["button_events"][-1] >= 7 and r["mode"][-1] == MODE_CODE["idle"],
+            t + 40.0, "the seven presses and the robot standing again")
+        status = running.client().call("status")
+        log = running.log_text()
+        board = board_leds(robot.log_text())
+    firsts = [int(np.argmax(records["button_events"] >= k)) for k in range(1, 8)]
+    assert [EVENTS[records["button_event"][i]] for i in firsts] == \
+        ["mode", "mode", "start", "start", "start", "start", "mode"]
+    # MODE twice: the motion entry selected, the panel's third pattern, nothing moved
+    assert records["leds"][firsts[1] + 1, 0] == PANEL_PATTERNS[2]
+    assert (records["mode"][firsts[0]:firsts[2]] == MODE_CODE["idle"]).all()
+    # START played it, START again stopped it where it was: the arm held, mode idle
+    played = records[firsts[2] + 1:firsts[3]]
+    assert (played["mode"] == MODE_CODE["motion"]).all() and (played["motion"] != 0).all()
+    stopped = records[firsts[3] + 1:firsts[4]]
+    assert (stopped["mode"] == MODE_CODE["idle"]).all() and (stopped["motion"] == 0).all()
+    roll = stopped["target"][:, ROLL]
+    assert 30.0 < roll[0] < 70.0 and (roll == roll[0]).all()
+    # START once more played it to its end, then the robot stood in its offset posture
+    replay = records[firsts[4] + 1:firsts[5]]
+    moving = replay["mode"] == MODE_CODE["motion"]
+    assert moving[:250].all() and replay["target"][moving][:, ROLL].max() == \
+        pytest.approx(70.0, abs=0.5)
+    assert MODE_CODE["starting"] in replay["mode"]         # ended, not stopped: the stance
+    assert replay["mode"][-1] == MODE_CODE["idle"] and replay["target"][-1, ROLL] < 30.0
+    assert "button start: motion:wave" in log and "button start: stopping motion:wave" in log
+    # and MODE while it played a third time stopped it, the first entry selected again
+    third = records[firsts[5] + 1:firsts[6]]
+    assert (third["mode"] == MODE_CODE["motion"]).all()
+    after_mode = records[firsts[6] + 1:]
+    assert (after_mode["mode"] == MODE_CODE["idle"]).all()
+    assert (after_mode["leds"][:, 0] == PANEL_PATTERNS[0]).all()
+    assert status["buttons"]["selected"] == "idle" and status["motion"]["playing"] is None
+    assert "aborted: motion.stop" in status["motion"]["last"]
+    assert board and board[-1][1] == PANEL_PATTERNS[0]

@@ -78,16 +78,16 @@ class Rig:
 
 
 @contextlib.contextmanager
-def make_rig(**changes: Any) -> Iterator[Rig]:
-    """A loop on the simulated robot with `changes` to daemon.yaml's loop configuration,
-    standing in mode idle."""
+def make_rig(motions: Any = None, **changes: Any) -> Iterator[Rig]:
+    """A loop on the simulated robot with `changes` to daemon.yaml's loop configuration (and
+    `motions`, default the shipped ones), standing in mode idle."""
     config = CONFIG.loop_config
     config = dataclasses.replace(config, startup_move_s=2.0, **changes)
     port = open_port("dxlsim://")
     bus = Bus(port, latency=CONFIG.bus_latency_s)
     body = BodyIO(load_calibration(), JOINTS, feet=True)
     devices, measured = bring_up(bus, body, boot_wait_s=CONFIG.boot_wait_s, p_gain=CONFIG.p_gain)
-    loop = Loop(bus, body, config, vision=Latest())
+    loop = Loop(bus, body, config, vision=Latest(), motions=motions)
     loop.devices = devices
     loop.begin(measured)
     rig = Rig(loop, port.robot, bus)
