@@ -12,6 +12,7 @@ standing then says so rather than judging presses it never saw.
 
 from __future__ import annotations
 
+import io
 import re
 import time
 from pathlib import Path
@@ -21,6 +22,7 @@ import pytest
 
 from darwind.behaviour.buttons import EVENTS
 from darwind.behaviour.leds import PANEL_PATTERNS, colour
+from darwind.control import ctl
 from darwind.control.jsonrpc import RpcError
 from darwind.telemetry.record import FAULT_BITS, MODES
 pytestmark = pytest.mark.e2e
@@ -196,8 +198,17 @@ def test_start_plays_a_motion_from_the_menu_and_start_again_or_mode_stops_it(
             lambda r: r["button_events"][-1] >= 7 and r["mode"][-1] == MODE_CODE["idle"],
             t + 40.0, "the seven presses and the robot standing again")
         status = running.client().call("status")
+        out, err = io.StringIO(), io.StringIO()
+        assert ctl.main(["--socket", str(running.socket), "status"], out=out, err=err) == 0, \
+            err.getvalue()
         log = running.log_text()
         board = board_leds(robot.log_text())
+    # darwinctl status, for people, shows the menu and the LEDs
+    shown = {key: value.strip() for key, _, value in
+             (line.partition(" ") for line in out.getvalue().splitlines()[1:])}
+    assert shown["buttons.selected"] == "idle" and shown["buttons.last"] == "mode"
+    assert shown["leds.panel"] == str(PANEL_PATTERNS[0]) and shown["leds.eyes"] == "ready"
+    assert shown["leds.eye"] == str(GREEN)
     firsts = [int(np.argmax(records["button_events"] >= k)) for k in range(1, 8)]
     assert [EVENTS[records["button_event"][i]] for i in firsts] == \
         ["mode", "mode", "start", "start", "start", "start", "mode"]
