@@ -188,8 +188,10 @@ def test_start_plays_a_motion_from_the_menu_and_start_again_or_mode_stops_it(
     config = {**FAST_START, "motion": {"files": [str(tmp_path / "wave.yaml")]},
               "buttons": {"modes": ["idle", "walk", "motion:wave"]}}
     t = FIRST_PRESS_S
-    presses = [f"MODE@{t}", f"MODE@{t + 1}", f"START@{t + 2}", f"START@{t + 3.5}",
-               f"START@{t + 5}", f"START@{t + 13}", f"MODE@{t + 14.5}"]
+    # the stop 1.8 s into the wave (the arm past 30 deg), the replay's 4 s and the move back
+    # done well before the third START, the MODE 1.5 s into that one
+    presses = [f"MODE@{t}", f"MODE@{t + 1}", f"START@{t + 2}", f"START@{t + 4}",
+               f"START@{t + 5.5}", f"START@{t + 14}", f"MODE@{t + 15.5}"]
     launched = time.monotonic()
     with sim_bus(*[a for p in presses for a in ("--press", p)], realtime=True) as robot, \
             daemon(tmp_path, port=robot.path, config=config) as running:
