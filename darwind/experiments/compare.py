@@ -385,7 +385,7 @@ def _plot_feet(cpg: Trace, zmp: Trace, path: str) -> None:
 def _footprint(ax: Any, sole: tuple[float, float], yaw: float, foot: int) -> None:
     """The sole's outline (the physics model's sole box) at a touchdown: red left, green right."""
     from matplotlib.patches import Polygon
-    from darwind.sim.physics.facts import SOLE
+    from darwind.robot.facts import SOLE
     (length, width, _), (cx, cy, _) = SOLE.size, SOLE.centre
     cy = cy if foot == 0 else -cy                       # outboard of the ankle, mirrored
     c, s = math.cos(yaw), math.sin(yaw)

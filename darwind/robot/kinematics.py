@@ -1,6 +1,6 @@
 """Leg kinematics of the DARwIn-OP: the sole's pose from the six leg joints and back, analytically.
 
-Frames (metres, degrees): the torso frame of darwind.sim.physics.facts (x forward, y to the
+Frames (metres, degrees): the torso frame of darwind.robot.facts (x forward, y to the
 robot's left, z up, origin on the centre line 5 mm in front of the hip axes); a foot's pose is
 its sole point, the point ``ANKLE_TO_SOLE_M`` below the ankle along the foot's own -z (on the
 sole's plane, under the ankle axes), and the foot's orientation as roll, pitch, yaw with
@@ -37,7 +37,7 @@ from typing import Sequence
 
 from darwind.cpg.conventions import JOINTS, SIDES
 from darwind.robot.joints import leg_joint
-from darwind.sim.physics import facts
+from darwind.robot import facts
 
 THIGH_M = facts.THIGH_M
 CALF_M = facts.CALF_M

@@ -66,7 +66,7 @@ from darwind.robot.joints import leg_joint
 from darwind.robot.kinematics import Unreachable, leg_static_torques, reach_leg
 from darwind.settings.keys import Key
 from darwind.ticker import CYCLE_S
-from darwind.sim.physics.facts import MX28_NO_LOAD_RAD_S, TOTAL_MASS_KG
+from darwind.robot.facts import MX28_NO_LOAD_RAD_S, TOTAL_MASS_KG
 from darwind.zmp.footsteps import LEFT, RIGHT, standing_feet
 from darwind.zmp.params import PARAMS, STANDING_ONLY
 from darwind.zmp.plan import WALK, Plan, midpoint

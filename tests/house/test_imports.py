@@ -36,15 +36,6 @@ KNOWN_MODULE_CYCLE_EDGES = {
 KNOWN_PACKAGE_CYCLE_EDGES = {
     ("darwind.control", "darwind.daemon"): "control.service -> daemon",
     ("darwind.daemon", "darwind.control"): "daemon -> control.service, control.server",
-    ("darwind.robot", "darwind.sim"):
-        "robot.kinematics -> sim.physics.facts, the robot's dimensions: to move out of the "
-        "simulator into darwind.robot",
-    ("darwind.vision", "darwind.robot"): "vision.calibration, vision.cli -> robot.calibration",
-    ("darwind.sim", "darwind.robot"): "the simulator uses the joint table, the servo "
-                                      "conversion and the sensors' units: the right way, on a "
-                                      "cycle only through robot.kinematics -> sim",
-    ("darwind.sim", "darwind.vision"): "sim.camera -> vision.simframes, the frame format: the "
-                                       "right way, on a cycle through vision -> robot -> sim",
 }
 # darwind.cpg's modules that do I/O, and why they still may.
 KNOWN_IO_IN_CPG = {
@@ -256,8 +247,8 @@ def test_the_walk_sees_every_kind_of_import() -> None:
 
 
 def test_a_dotted_import_runs_the_packages_above_it_but_not_ones_own(graph: Graph) -> None:
-    assert {"darwind.sim", "darwind.sim.physics"} <= graph["darwind.robot.kinematics"]
-    assert "darwind.sim.physics.facts" in graph["darwind.robot.kinematics"]
+    assert {"darwind.vision", "darwind.vision.observation"} <= graph["darwind.behaviour.head"]
+    assert "darwind.robot.facts" in graph["darwind.robot.kinematics"]
     assert "darwind.sim" not in graph["darwind.sim.robot"]
     assert "darwind.sim.physics.backend" in graph["darwind.sim.build"]   # inside a function
     assert "darwind.sim.camera" in graph["darwind.sim.robot"]           # under TYPE_CHECKING

@@ -13,7 +13,7 @@ mujoco = pytest.importorskip("mujoco")
 import numpy as np  # noqa: E402
 
 from darwind.robot.joints import BY_NAME, JOINTS  # noqa: E402
-from darwind.sim.physics import facts as F  # noqa: E402
+from darwind.robot import facts as F  # noqa: E402
 from darwind.sim.feet import CELL_CORNERS  # noqa: E402
 from darwind.sim.physics.model import (ROBOT, WORLD, Ball, Scene, ServoModel,  # noqa: E402
                                        build_mjcf, fsr_site)

@@ -24,7 +24,7 @@ import numpy as np  # noqa: E402
 
 from darwind.cpg import Cpg, load_preset  # noqa: E402
 from darwind.robot.joints import CPG_TARGET_JOINTS, JOINTS  # noqa: E402
-from darwind.sim.physics import facts as F  # noqa: E402
+from darwind.robot import facts as F  # noqa: E402
 from darwind.sim.physics.body import PhysicsBody, standing_pose  # noqa: E402
 from darwind.sim.physics.model import ServoModel  # noqa: E402
 from darwind.sim.physics.ranges import Variant  # noqa: E402

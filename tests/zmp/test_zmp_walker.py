@@ -12,7 +12,7 @@ from zmp_helpers import margin, support_polygon
 
 from darwind.cpg.params import ParamError
 from darwind.robot.joints import CPG_TARGET_JOINTS
-from darwind.sim.physics.facts import MX28_NO_LOAD_RAD_S
+from darwind.robot.facts import MX28_NO_LOAD_RAD_S
 from darwind.zmp import PARAMS, ZmpWalker
 from darwind.zmp.walker import COMPASS_M_S_PER_DEG, TURN_DEG_S_PER_DEG
 

@@ -1,10 +1,10 @@
-"""Support polygons for the ZMP walker's tests: the soles' rectangles from the physics facts."""
+"""Support polygons for the ZMP walker's tests: the soles' rectangles from the facts table."""
 
 from __future__ import annotations
 
 import math
 
-from darwind.sim.physics.facts import SOLE
+from darwind.robot.facts import SOLE
 
 Point = tuple[float, float]
 

@@ -1,6 +1,7 @@
 """A physics-backed DARwIn-OP in MuJoCo (the optional ``darwind[sim]`` extra).
 
-- darwind.sim.physics.facts: the cited facts table (kinematics, masses, sensor placement);
+- darwind.robot.facts (outside the simulator: the daemon's kinematics use it too): the cited facts
+  table (kinematics, masses, sensor placement), which the model is built from;
 - darwind.sim.physics.model: MJCF generated from it and the joint table (``build_mjcf``), the
   MX-28 servo model, the scene options (slope, ball);
 - darwind.sim.physics.body: ``PhysicsBody``, the robot to step, command in servo units and read

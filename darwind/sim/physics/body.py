@@ -47,7 +47,7 @@ from darwind.robot.joints import CPG_TARGET_JOINTS, JOINTS, LEFT, RIGHT
 from darwind.robot.postures import POSTURES
 from darwind.robot.sensors import ImuCounts
 from darwind.sim.feet import FSRReading, board_reading
-from darwind.sim.physics import facts as F
+from darwind.robot import facts as F
 from darwind.sim.physics.model import (CAMERA_FOLLOW, CAMERA_HEAD, P_GAIN_DEFAULT, ROBOT,
                                        Contact, Scene, ServoModel, build_mjcf, fsr_site)
 from darwind.sim.physics.ranges import Variant

@@ -1,4 +1,4 @@
-"""The DARwIn-OP as MJCF, generated from darwind.sim.physics.facts and the project's joint table.
+"""The DARwIn-OP as MJCF, generated from darwind.robot.facts and the project's joint table.
 
 ``build_mjcf(scene, servo)`` returns the model as an XML string (pure Python: no MuJoCo needed
 to build it, only to compile it). What is in it:
@@ -36,8 +36,8 @@ from dataclasses import dataclass
 
 from darwind.robot.joints import BY_NAME, JOINTS, Joint
 from darwind.sim.feet import CELL_CORNERS
-from darwind.sim.physics import facts as F
-from darwind.sim.physics.facts import Box, Link, Sphere, Vec3
+from darwind.robot import facts as F
+from darwind.robot.facts import Box, Link, Sphere, Vec3
 
 # --- the MX-28: each number's source and the range its sources allow (docs/physics-model.md) ---
 # BAM (Rhoban/bam@1b5a1ce5: bam/dynamixel/actuator.py, bam/params/{mx64,mx106}/m1..m6.json)

@@ -13,8 +13,8 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Any, Callable
 
-from darwind.sim.physics import facts as F
-from darwind.sim.physics.facts import Vec3
+from darwind.robot import facts as F
+from darwind.robot.facts import Vec3
 from darwind.sim.physics.model import Contact, Scene, ServoModel
 
 
