@@ -15,7 +15,9 @@ from __future__ import annotations
 import io
 import re
 import time
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Any, Iterator
 
 import numpy as np
 import pytest
@@ -25,6 +27,7 @@ from darwind.behaviour.leds import PANEL_PATTERNS, colour
 from darwind.control import ctl
 from darwind.control.jsonrpc import RpcError
 from darwind.telemetry.record import FAULT_BITS, MODES
+from test_headless_motion import ROLL, WAVE
 pytestmark = pytest.mark.e2e
 testing = pytest.importorskip("darwind.testing", reason="the pty harness (darwind.testing)")
 FAST_START, daemon, sim_bus, wait_for = (testing.FAST_START, testing.daemon, testing.sim_bus,
@@ -55,6 +58,27 @@ def standing_in_time(launched: float) -> None:
                     f"presses from {FIRST_PRESS_S:g} s: the machine is overloaded")
 
 
+@contextmanager
+def standing_robot(tmp_path: Path, options: list[str],
+                   config: dict[str, Any]) -> Iterator[tuple[Any, Any]]:
+    """`darwind sim-bus OPTIONS` in real time and the daemon against it, once it stands:
+    (the simulated robot, the running daemon)."""
+    launched = time.monotonic()
+    with sim_bus(*options, realtime=True) as robot, \
+            daemon(tmp_path, port=robot.path, config=config) as running:
+        standing_in_time(launched)
+        yield robot, running
+
+
+def pressing(presses: list[str]) -> list[str]:
+    """sim-bus options for these scripted presses."""
+    return [a for p in presses for a in ("--press", p)]
+
+
+def seven_presses_and_idle(r: np.ndarray) -> bool:
+    return bool(r["button_events"][-1] >= 7 and r["mode"][-1] == MODE_CODE["idle"])
+
+
 def after(records: np.ndarray, k: int) -> np.ndarray:
     """The records from the one where the button event count first reached `k`."""
     return records[np.argmax(records["button_events"] >= k):]
@@ -65,13 +89,9 @@ def test_mode_cycles_start_walks_and_stops_a_long_start_is_safe_and_the_leds_fol
     t = FIRST_PRESS_S
     presses = [f"MODE@{t}", f"START@{t + 1}", f"START@{t + 4.5}", f"MODE@{t + 5.5}",
                f"MODE@{t + 6.5}", f"START@{t + 7.5}-{t + 10}", f"START@{t + 11.5}"]
-    launched = time.monotonic()
-    with sim_bus(*[a for p in presses for a in ("--press", p)], realtime=True) as robot, \
-            daemon(tmp_path, port=robot.path, config=FAST_START) as running:
-        standing_in_time(launched)
-        records = running.wait_records(
-            lambda r: r["button_events"][-1] >= 7 and r["mode"][-1] == MODE_CODE["idle"],
-            t + 40.0, "the seven presses and the robot standing again")
+    with standing_robot(tmp_path, pressing(presses), FAST_START) as (robot, running):
+        records = running.wait_records(seven_presses_and_idle, t + 40.0,
+                                       "the seven presses and the robot standing again")
         client = running.client()
         status = client.call("status")
         sub = client.call("telemetry.subscribe",
@@ -128,10 +148,7 @@ def test_the_battery_cutoff_stops_crouches_switches_torque_off_and_refuses_to_wa
                "--press", f"START@{t + 20}",                                # refused: cut off
                "--voltage-ramp", f"12.3@{t + 24}",                          # the supply plugged
                "--press", f"START@{t + 27}"]                                # stands up again
-    launched = time.monotonic()
-    with sim_bus(*options, realtime=True) as robot, \
-            daemon(tmp_path, port=robot.path, config=FAST_START) as running:
-        standing_in_time(launched)
+    with standing_robot(tmp_path, options, FAST_START) as (robot, running):
         client = running.client()
         running.wait_records(lambda r: (r["faults"] & FAULT_BITS["battery_cutoff"]).any(),
                              t + 20.0, "the battery cut-off")
@@ -170,16 +187,6 @@ def test_the_battery_cutoff_stops_crouches_switches_torque_off_and_refuses_to_wa
         FAULT_BITS["battery_cutoff"]
 
 
-WAVE = """\
-wave:
-  doc: raise the right arm sideways, slowly
-  poses:
-    - play_s: 1.0
-      joints: {r_shoulder_pitch: 0.0, r_shoulder_roll: 30.0, r_elbow: 0.0}
-    - play_s: 3.0
-      joints: {r_shoulder_roll: 70.0}
-"""
-ROLL = 2                 # r_shoulder_roll, ID 3: its column in the records' targets
 
 
 def test_start_plays_a_motion_from_the_menu_and_start_again_or_mode_stops_it(
@@ -192,13 +199,9 @@ def test_start_plays_a_motion_from_the_menu_and_start_again_or_mode_stops_it(
     # done well before the third START, the MODE 1.5 s into that one
     presses = [f"MODE@{t}", f"MODE@{t + 1}", f"START@{t + 2}", f"START@{t + 4}",
                f"START@{t + 5.5}", f"START@{t + 14}", f"MODE@{t + 15.5}"]
-    launched = time.monotonic()
-    with sim_bus(*[a for p in presses for a in ("--press", p)], realtime=True) as robot, \
-            daemon(tmp_path, port=robot.path, config=config) as running:
-        standing_in_time(launched)
-        records = running.wait_records(
-            lambda r: r["button_events"][-1] >= 7 and r["mode"][-1] == MODE_CODE["idle"],
-            t + 40.0, "the seven presses and the robot standing again")
+    with standing_robot(tmp_path, pressing(presses), config) as (robot, running):
+        records = running.wait_records(seven_presses_and_idle, t + 40.0,
+                                       "the seven presses and the robot standing again")
         status = running.client().call("status")
         out, err = io.StringIO(), io.StringIO()
         assert ctl.main(["--socket", str(running.socket), "status"], out=out, err=err) == 0, \
