@@ -5,6 +5,10 @@ the robot's right, closer than the model's follow camera (PhysicsBody.render_vie
 robot fills the frame. The frames are evenly spaced over the walk, each stamped with its time,
 side by side in one PNG (walk-strip.png). The walk is the preset's, with its own phase
 regulation setting unless --regulation says otherwise.
+
+A second, shorter walk with the ball where `darwind run --sim` puts it (DEFAULT_BALL) gives the
+README's physics-walk.png: frames from the model's own follow camera (PhysicsBody.render_view)
+at VIEW_TIMES_S, and the head camera's last frame turned upright, as the camera source turns it.
 """
 
 from __future__ import annotations
@@ -12,6 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
+from darwind.daemon import DEFAULT_BALL
 from darwind.experiments.harness import Experiment, Options, output_path, settings, walk, wrote
 
 if TYPE_CHECKING:
@@ -20,6 +25,9 @@ if TYPE_CHECKING:
     from darwind.experiments.rig import Rig
 
 FILENAME = "walk-strip.png"
+VIEW_FILENAME = "physics-walk.png"
+VIEW_TIMES_S = (2.0, 5.0, 8.0)
+VIEW_SIZE = (480, 360)
 CAMERA_DISTANCE_M = 0.75
 CAMERA_AZIMUTH_DEG = 130.0      # MuJoCo's: 180 would look back along -x from ahead of the robot
 CAMERA_ELEVATION_DEG = -12.0
@@ -28,12 +36,14 @@ LOOK_BELOW_TORSO_M = 0.08       # aim between the torso and the knees
 
 @dataclass(frozen=True, slots=True)
 class Plan:
-    """How long to walk, how many frames, each frame's size (px)."""
+    """How long to walk, how many frames, each frame's size (px); when the physics-walk views
+    are taken (s of walking)."""
 
     seconds: float
     frames: int
     width: int = 320
     height: int = 240
+    views: tuple[float, ...] = VIEW_TIMES_S
 
 
 FULL = Plan(16.0, 8)
@@ -87,6 +97,28 @@ class Snapshots:
             self._camera.close()
 
 
+class Views:
+    """A hook: the follow camera's view at each of `times` (s of walking), then the head
+    camera's frame."""
+
+    def __init__(self, times: tuple[float, ...]) -> None:
+        self.times = times
+        self.frames: list[np.ndarray] = []
+
+    def __call__(self, rig: Rig, t: float) -> bool:
+        """Take the next view when its time comes; end the walk after the last (with the head
+        camera's frame, upright)."""
+        import cv2
+        k = len(self.frames)
+        if k < len(self.times) and t >= self.times[k] - 1e-9:
+            self.frames.append(_stamp(rig.truth.render_view(*VIEW_SIZE), f"t = {t:g} s"))
+            if len(self.frames) == len(self.times):
+                head = rig.truth.render_head()[::-1, ::-1]    # the camera is mounted upside down
+                self.frames.append(_stamp(cv2.resize(head, VIEW_SIZE), "head camera"))
+                return True
+        return False
+
+
 def _stamp(frame: np.ndarray, text: str) -> np.ndarray:
     """The frame with `text` written in its top-left corner."""
     import cv2
@@ -108,9 +140,13 @@ def run(plan: Plan, options: Options) -> list[str]:
         snaps.close()
     png_path = output_path(options, FILENAME)
     cv2.imwrite(png_path, np.hstack(snaps.frames))
+    views = Views(plan.views)
+    walk(options, plan.views[-1] + 0.1, settings(options), ball=DEFAULT_BALL, hooks=(views,))
+    view_path = output_path(options, VIEW_FILENAME)
+    cv2.imwrite(view_path, np.hstack(views.frames))
     return [f"{options.preset}, regulation {'on' if w.regulation else 'off'}: "
             f"{w.forward_m:+.2f} m in {w.seconds:.1f} s, {w.outcome()}; "
-            f"{len(snaps.frames)} frames", wrote(png_path)]
+            f"{len(snaps.frames)} frames", wrote(png_path, view_path)]
 
 
 EXPERIMENT = Experiment("render", "a strip of follow-camera frames of a walk (walk-strip.png)",

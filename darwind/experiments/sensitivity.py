@@ -10,7 +10,9 @@ walks through the daemon as shipped:
 - "turn 6": Table 1, A_compass 8, A_turn 6, regulation off (Figs. 8-9's widest turn);
 - "backward": Table 2, A_compass -9 (Table 2's step, backward), regulation on;
 - "up 4": Table 2 up a 4 deg slope, regulation on (the real robot walked it, section 5.3);
-- "down 2.5 off": Table 2 down a 2.5 deg slope, regulation off (the real robot fell).
+- "up 4 off": the same without regulation (the real robot fell);
+- "down 2.5": Table 2 down a 2.5 deg slope, regulation on (the real robot walked it);
+- "down 2.5 off": the same without regulation (the real robot fell).
 
 The slope walks start with the amplitudes ramping at half the CPG's default rate
 (darwind.experiments.robot.SLOW_RAMP_DEG_S): at the default, whether Table 2's first 2 s on
@@ -52,6 +54,10 @@ TASKS = (
     Task("turn 6", "table1", (("A_compass", 8.0), ("A_turn", 6.0), ("regulation", False))),
     Task("backward", "table2", (("A_compass", -9.0), ("regulation", True))),
     Task("up 4", "table2", (("regulation", True), ("amplitude_ramp", SLOW_RAMP_DEG_S)), 4.0),
+    Task("up 4 off", "table2", (("regulation", False), ("amplitude_ramp", SLOW_RAMP_DEG_S)),
+         4.0),
+    Task("down 2.5", "table2", (("regulation", True), ("amplitude_ramp", SLOW_RAMP_DEG_S)),
+         -2.5),
     Task("down 2.5 off", "table2", (("regulation", False), ("amplitude_ramp", SLOW_RAMP_DEG_S)),
          -2.5),
 )

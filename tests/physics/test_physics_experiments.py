@@ -140,9 +140,13 @@ def test_ball_following_reaches_the_ball_stops_there_and_sigterm_crouches_it_upr
 
 def test_render_writes_one_strip(tmp_path):
     import cv2
-    render.run(render.Plan(1.0, 2, width=160, height=120), Options("table2", str(tmp_path)))
+    render.run(render.Plan(1.0, 2, width=160, height=120, views=(0.5,)),
+               Options("table2", str(tmp_path)))
     strip = cv2.imread(str(tmp_path / render.FILENAME))
     assert strip.shape == (120, 2 * 160, 3)
+    views = cv2.imread(str(tmp_path / render.VIEW_FILENAME))      # three views, the head camera
+    width, height = render.VIEW_SIZE
+    assert views.shape == (height, 2 * width, 3)
 
 
 def test_experiment_command_writes_into_the_output_directory(tmp_path, capsys):

@@ -64,3 +64,44 @@ def test_arriving_at_the_ball_stops_the_walk_upright(k: int) -> None:
         assert low[0] > FALLEN_UPRIGHT and loop.mode == "ball_follow", loop.fault_text
     finally:
         rig.close()
+
+
+# When SIGTERM comes, in seconds from the arrival (the ball dropping to the feet in the image):
+# before it, while the robot still walks towards the ball; in the cycle that arrives (the CPG's
+# stop has just begun); and half a step later, while the stop ramps the amplitudes down.
+SIGTERM_FROM_ARRIVAL_S = {"walking": -1.0, "arriving": 0.0, "stopping": 0.5}
+
+
+@pytest.mark.parametrize("when", list(SIGTERM_FROM_ARRIVAL_S))
+def test_sigterm_near_the_ball_crouches_the_robot_upright(when: str) -> None:
+    """A new user's session: `darwind run --sim`, `darwinctl mode ball_follow`, then Ctrl-C
+    near the ball. Whatever the walk is doing then, the shutdown lets the CPG's stop finish,
+    crouches the robot and returns; the robot does not fall on the way."""
+    rig = Rig("table2").standing()
+    try:
+        loop = rig.loop
+        loop.set_mode("ball_follow")
+        frames = [0]
+        low = [1.0]
+
+        def camera(r: Rig, angle_y_deg: float) -> None:
+            frames[0] += 1
+            if frames[0] % FRAME_CYCLES == 0:
+                r.daemon.vision.put(_ball(angle_y_deg, frames[0]))
+            low[0] = min(low[0], r.truth.truth_upright())
+
+        offset = SIGTERM_FROM_ARRIVAL_S[when]
+        rig.run(3.0 + min(offset, 0.0), each=lambda r: camera(r, 0.0))   # following, walking
+        assert loop.cpg.walking and not loop.follower.arrived
+        if offset >= 0.0:        # the ball drops to the feet: arrived within the arrival frames
+            rig.run(8.0, until=lambda: loop.follower.arrived, each=lambda r: camera(r, -10.0))
+            assert loop.follower.arrived and not loop.cpg.stopped    # the stop has just begun
+            rig.run(offset, each=lambda r: camera(r, -10.0))
+        rig.daemon.request_stop("SIGTERM")
+        answer = rig.run(10.0, each=lambda r: camera(r, -10.0))
+        assert answer == "stopped" and loop.mode == "safe", loop.fault_text
+        assert low[0] > FALLEN_UPRIGHT and not loop.faults, (low[0], loop.fault_text)
+        crouch = rig.truth.truth_upright()
+        assert crouch > 0.9                                          # crouched, upright
+    finally:
+        rig.close()
