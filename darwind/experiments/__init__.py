@@ -19,7 +19,8 @@ with its own preset: what regenerates docs/.
 - regulation-range: the largest A_compass that walks without falling, off and on (Fig. 18);
 - ball: following a ball with the head camera from three positions (4.4, Fig. 12);
 - push: the largest trunk impulse survived, forward, backward, left, right, off and on;
-- render: a strip of frames of a walk from the follow camera (walk-strip.png);
+- render: a strip of frames of a walk from the follow camera (walk-strip.png), and views of a
+  walk with the ball and the head camera's frame (physics-walk.png);
 - robot: the real robot's slopes (+4, -2.5 deg, off and on) with step period and length beside
   the paper's, and backward walks (5.3);
 - sensitivity: each uncertain body parameter at the ends of its range against standing on a

@@ -149,5 +149,6 @@ def run(plan: Plan, options: Options) -> list[str]:
             f"{len(snaps.frames)} frames", wrote(png_path, view_path)]
 
 
-EXPERIMENT = Experiment("render", "a strip of follow-camera frames of a walk (walk-strip.png)",
+EXPERIMENT = Experiment("render", "a strip of follow-camera frames of a walk (walk-strip.png), "
+                        "views of a walk with the ball and the head camera (physics-walk.png)",
                         FULL, QUICK, run, preset="table2")

@@ -96,3 +96,14 @@ def test_regulation_tolerates_a_compass_amplitude_the_open_loop_gait_falls_at():
 def test_table1_walks_with_regulation():
     on = _walk("table1")                                # A_compass 8, regulation on
     assert on.fell_at_s is None and on.forward_m > 0.15  # 0.33 m in 12 s
+
+
+@pytest.mark.parametrize("slope_deg", [4.0, pytest.param(-3.0, marks=pytest.mark.slow)])
+def test_table1_walks_the_papers_simulated_slopes_only_with_regulation(slope_deg: float):
+    """Fig. 19: the paper's simulation walked 4.5 deg up and 3.4 deg down with phase regulation
+    and fell without it. Table 1 here: +4 deg falls at 3.0 s without it, -3 deg at 2.1 s; with
+    it both walk (0.39 and 0.54 m in 20 s)."""
+    off = _walk("table1", slope_deg, regulation=False)
+    on = _walk("table1", slope_deg)
+    assert off.fell_at_s is not None
+    assert on.fell_at_s is None and on.forward_m > 0.15
