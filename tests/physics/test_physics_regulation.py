@@ -4,31 +4,19 @@ The paper (Fig. 18/19, 5.3) found that phase regulation lets the robot walk slop
 without it and tolerates A_compass past 8. With darwind's contact test (darwind.cpg.params:
 a foot's share of both feet's load, loaded above 0.35 and unloaded below 0.15; the lift-off hold
 only while it bears above 0.9 of the weight; an early touchdown only after the foot was lifted)
-this model shows the same. 15 s walks after a 1 s stand, forward m (F: fell at s), measured with
-the CPG before / after its amplitude-ramp forcing change of 14 Dec 2026:
-
-                                   regulation off       regulation on
-    Table 2 flat                   +0.97 / -0.24 F2     +0.49 / +0.49
-    Table 2 slope -5 deg (down)    +0.17 F2 / +0.19 F2  +0.63 / +0.65
-    Table 2 slope +2 deg (up)      -0.21 F2 / -0.23 F2  +0.46 / -0.24 F2
-    Table 2 A_compass 12           -0.06 F3 / -0.22 F2  +0.74 / +0.81
-    Table 2 A_compass 14           -0.16 F3 / -0.23 F2  +0.85 / +1.02
-    Table 1 (A_compass 8)          -0.28 F3 / +0.68     +0.39 / +0.39
-
-Almost all of it is the early-touchdown advance (a_adv), which fires at every step here: the
-foot lands at phi ~ 0.4, well before pi/2. Like the paper's, the regulated walk is slower (its
-steps are shorter). With the earlier criterion (a foot unloaded only below 5 N) the lift-off
-hold fired at every step and Table 2 fell after 3 s. Only the cases that held in both states
-are asserted (downhill -5 deg, A_compass 12 and 14, Table 1 and Table 2 with regulation).
-These are checks of this model, not claims about the real robot; the model is an estimate
-(tests/physics/test_physics_walk.py), so the margins below are wide.
+almost all of regulation's work is the early-touchdown advance (a_adv), which fires at every
+step here: the foot lands at phi ~ 0.4, well before pi/2. Like the paper's, the regulated walk
+is slower (its steps are shorter).
 
 The tests run the daemon as shipped (physics_helpers.walk: its start-up, loop and foot
-decoders), 12 s once it has stood the robot up (darwind.experiments.rig); measured so: Table 2
-flat +0.40 m with regulation (its phase at 6.6 rad/s against omega 5.2, a_adv at every step);
-5 deg downhill
-+0.54 m with it, a fall at 2.3 s without; A_compass 12 / 14 +0.66 / +0.87 m with it, falls at
-1.9 / 2.0 s without; Table 1 +0.33 m with it.
+decoders), 12 s once it has stood the robot up (darwind.experiments.rig), on the corrected body
+(docs/physics-model.md); measured so: Table 2 flat +0.46 m with regulation (its phase at
+6.7 rad/s against omega 5.2, 25 early touchdowns in 12 s); Table 1 +0.34 m with it; Table 1 up
+4 deg falls at 3.0 s without regulation and walks +0.27 m with it (Fig. 19 in the paper's
+simulation). What does not reproduce on this body is held by strict xfails: Table 2 up 4 deg
+falls both ways at the CPG's own start, and at A_compass 14 regulation falls where the open-loop
+gait walks (docs/experiments.md, robot and regulation-range). These are checks of this model,
+not claims about the real robot, so the margins below are wide.
 """
 
 from __future__ import annotations
@@ -66,7 +54,7 @@ def test_table2_with_regulation_walks_and_the_lift_off_hold_no_longer_stalls_it(
     events = result.events
     print(f"Table 2, regulation on: mean phase rate {rate:.2f} rad/s (omega {params['omega']:g})")
     assert result.fell_at_s is None and result.min_upright > 0.6   # has not fallen
-    assert result.forward_m > 0.2                       # 0.40 m in 12 s
+    assert result.forward_m > 0.2                       # 0.46 m in 12 s
     assert events.get("b_del", 0) <= 2                  # it held nearly every lift-off before
     assert rate > params["omega"]                       # not held back (it was 3.6 rad/s)
     assert events.get("a_adv", 0) >= 10                 # early touchdowns are acted on
@@ -95,14 +83,14 @@ def test_regulation_tolerates_a_compass_amplitude_the_open_loop_gait_falls_at():
 
 def test_table1_walks_with_regulation():
     on = _walk("table1")                                # A_compass 8, regulation on
-    assert on.fell_at_s is None and on.forward_m > 0.15  # 0.33 m in 12 s
+    assert on.fell_at_s is None and on.forward_m > 0.15  # 0.34 m in 12 s
 
 
 @pytest.mark.parametrize("slope_deg", [4.0, pytest.param(-3.0, marks=pytest.mark.slow)])
 def test_table1_walks_the_papers_simulated_slopes_only_with_regulation(slope_deg: float):
     """Fig. 19: the paper's simulation walked 4.5 deg up and 3.4 deg down with phase regulation
     and fell without it. Table 1 here: +4 deg falls at 3.0 s without it, -3 deg at 2.1 s; with
-    it both walk (0.39 and 0.54 m in 20 s)."""
+    it both walk (+4 deg: 0.27 m in 12 s)."""
     off = _walk("table1", slope_deg, regulation=False)
     on = _walk("table1", slope_deg)
     assert off.fell_at_s is not None
