@@ -390,17 +390,18 @@ class Bus:
                 k += 1                                 # it came in part: the next one decides
             slot = deadline - (total - ends[k]) * per_byte - (last - k) * self.return_delay
             passed = got and now >= slot
+            last_wait = False
             if passed:             # half a margin more for a burst still on its way
                 timeout = min(gap, deadline - now)
             elif got or now < slot:
                 timeout = slot - now
             else:                  # nothing at all by the first slot: only `deadline` decides
-                timeout = deadline - now
+                timeout, last_wait = deadline - now, True
             chunk = link.read(total - got, timeout)
             if chunk:
                 buf += chunk
-            elif passed:
-                break                  # its slot passed, then silence: the chain is lost
+            elif passed or last_wait:
+                break                  # its slot (or the deadline) passed in silence: lost
         return buf
 
     def _settle(self, deadline: float) -> None:
