@@ -45,6 +45,7 @@ import numpy as np
 from darwind.bench.loop import steady_window, window
 from darwind.config import load_config
 from darwind.control.ctl import Client
+from darwind.control.jsonrpc import RpcError
 from darwind.sim.camera import CAMERA_RATE
 from darwind.telemetry.record import MODES
 from darwind.telemetry.recorder import load
@@ -216,7 +217,13 @@ def run(args: argparse.Namespace) -> Iterator[dict]:
         with _stack(work) as (sim, daemon, client, camera, record):
             pids = {"sim": sim.pid, "daemon": daemon.pid, "vision": _vision_pid(daemon.pid)}
             client.call("walk.set", {"compass": args.compass})
-            client.call("walk.start", {})
+            try:
+                client.call("walk.start", {})
+            except RpcError as exc:
+                raise SystemExit(f"darwind bench stack: the daemon would not walk ({exc}); the "
+                                 "physics robot runs in real time here, and a host too busy "
+                                 "for it makes its replies late: run it on a quieter "
+                                 "machine") from exc
             reader = _Reader(camera)
             reader.start()
             cpu0 = {name: _cpu_s(pid) for name, pid in pids.items()}

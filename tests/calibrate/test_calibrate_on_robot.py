@@ -14,6 +14,9 @@ from protocol.tables.fsr import FSR
 from protocol.tables.mx28 import MX28
 
 FSR_CELLS = ("fsr1", "fsr2", "fsr3", "fsr4")
+# The commands' logic against the simulated robot, its replies at once: on the wall clock's
+# timing a loaded machine can cut a reply at its deadline, which is the bus's test, not these.
+INSTANT = "timing=instant"
 
 
 class FakeBus:
@@ -100,7 +103,7 @@ def test_the_servos_go_limp_even_when_the_session_is_interrupted():
 def test_imu_on_the_simulator_writes_the_bias(tmp_path, capsys):
     out = tmp_path / "robot.yaml"
     write_overrides(out, {"ball": {"hue_deg": 20.0}})
-    assert main(["calibrate", "imu", "--port", "dxlsim://?seed=4&imu_noise=0.6", "-o",
+    assert main(["calibrate", "imu", "--port", f"dxlsim://?seed=4&imu_noise=0.6&{INSTANT}", "-o",
                  str(out)]) == 0
     assert "at rest: 100 samples" in capsys.readouterr().err
     cal = load_calibration(out)
@@ -110,7 +113,7 @@ def test_imu_on_the_simulator_writes_the_bias(tmp_path, capsys):
 
 
 def test_imu_refuses_a_shaking_robot(capsys):
-    assert main(["calibrate", "imu", "--port", "dxlsim://?seed=4&imu_noise=5"]) == 1
+    assert main(["calibrate", "imu", "--port", f"dxlsim://?seed=4&imu_noise=5&{INSTANT}"]) == 1
     err = capsys.readouterr().err
     assert "darwind calibrate imu: the robot moved while sampling" in err
 
@@ -119,7 +122,7 @@ def test_fsr_on_the_simulator_cannot_be_lifted_and_says_so(monkeypatch, capsys):
     # The kinematic simulator keeps its feet on the ground, so the lifted reading is as loaded
     # as the standing one: the command must refuse rather than write nonsense.
     monkeypatch.setattr("builtins.input", lambda text: "")
-    assert main(["calibrate", "fsr", "--port", "dxlsim://?seed=5"]) == 1
+    assert main(["calibrate", "fsr", "--port", f"dxlsim://?seed=5&{INSTANT}"]) == 1
     assert "foot: standing reads" in capsys.readouterr().err
 
 
@@ -129,6 +132,6 @@ def test_a_port_that_does_not_open_is_one_line(capsys):
 
 
 def test_without_output_the_measurement_is_printed(capsys):
-    assert main(["calibrate", "imu", "--port", "dxlsim://?seed=6"]) == 0
+    assert main(["calibrate", "imu", "--port", f"dxlsim://?seed=6&{INSTANT}"]) == 0
     printed = yaml.safe_load(capsys.readouterr().out)
     assert set(printed["imu"]["gyro_bias_counts"]) == {"x", "y", "z"}

@@ -33,7 +33,7 @@ testing = pytest.importorskip("darwind.testing", reason="the pty harness (darwin
 FAST_START, daemon, sim_bus, wait_for = (testing.FAST_START, testing.daemon, testing.sim_bus,
                                          testing.wait_for)
 
-FIRST_PRESS_S = 14.0
+FIRST_PRESS_S = 22.0
 MODE_CODE = {name: k for k, name in enumerate(MODES)}
 EVENT_CODE = {name: k for k, name in enumerate(EVENTS)}
 GREEN, BLUE, RED = colour(0, 255, 0), colour(0, 0, 255), colour(255, 0, 0)

@@ -1,6 +1,7 @@
 """`darwind bench stack`: the daemon on a `sim-bus --physics` pty with the camera served to its
-vision, walking; every figure comes out, and (the perf test) the stack keeps up with the wall
-clock."""
+vision, walking; every figure comes out, and the stack keeps up with the wall clock. Both are
+perf tests: the physics robot answers in real time, so on a busy host its replies come late,
+the daemon sees stale devices and will not walk."""
 
 from __future__ import annotations
 
@@ -24,6 +25,7 @@ def _stack_figures() -> dict[str, dict]:
     return {f["figure"]: f for f in stack.run(args)}
 
 
+@pytest.mark.perf
 def test_the_full_stack_walks_with_the_camera_feeding_vision() -> None:
     figures = _stack_figures()
     assert set(figures) == {

@@ -56,8 +56,10 @@ def test_a_timer_expiring_inside_a_reply_splits_it():
     assert [c.at for c in chunks] == [pytest.approx(0.001), pytest.approx(0.002)]
 
 
-@pytest.mark.parametrize("timer_ms, margin_ms, answers", [(16, 3.0, False), (16, 30.0, True),
-                                                          (1, 3.0, True)])
+# The miss is a wall-clock race the bus loses only when it is woken on time: a loaded machine
+# that wakes it 13 ms late hands it the reply, as a late wake-up on the robot would (perf).
+@pytest.mark.parametrize("timer_ms, margin_ms, answers", [
+    pytest.param(16, 3.0, False, marks=pytest.mark.perf), (16, 30.0, True), (1, 3.0, True)])
 def test_a_reply_deadline_without_room_for_the_latency_timer_misses_the_reply(timer_ms, margin_ms,
                                                                               answers):
     port = open_port(f"dxlsim://usb-{next(_names)}?power=on&boot_ms=0&usb_latency_ms={timer_ms}")

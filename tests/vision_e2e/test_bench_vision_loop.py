@@ -25,8 +25,6 @@ def test_loop_lateness_with_vision_off_and_on() -> None:
     delta = figures["loop_lateness_ms_p99_vision_delta"]
     assert (off["camera"], off["mode"], on["camera"], on["mode"]) == \
         ("none", "walk", "synthetic", "ball_follow")
-    # both walked the whole window; with vision on, only because the camera saw the ball
-    assert off["walking"] and on["walking"] and on["camera_lost_cycles"] == 0
     assert off["cycles"] > 200 and on["cycles"] > 200
     assert off["exit_code"] == on["exit_code"] == 0
     assert 0.0 < off["value"] and 0.0 < on["value"] and off["unit"] == "ms"
@@ -38,4 +36,7 @@ def test_the_loop_stays_within_its_period_with_vision_off_and_on() -> None:
     figures = _figures()
     off = figures["loop_lateness_ms_p99_vision_off"]
     on = figures["loop_lateness_ms_p99_vision_on"]
+    # both walked the whole window; with vision on, only because the camera saw the ball (a
+    # vision process starved by a busy host loses the camera, and ball following stops)
+    assert off["walking"] and on["walking"] and on["camera_lost_cycles"] == 0
     assert off["value"] < 8.0 and on["value"] < 8.0, (off, on)
