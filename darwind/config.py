@@ -28,7 +28,7 @@ from darwind.behaviour.fall import FallThresholds
 from darwind.behaviour.leds import PANEL_PATTERNS, LedConfig
 from darwind.cpg.params import preset_names
 from darwind.gait import ENGINES
-from darwind.loop import RECOVER, USER_MODES, LoopConfig
+from darwind.loop import RECOVER, USER_MODE_NAMES, LoopConfig
 from darwind.behaviour.head import HeadConfig
 from darwind.startup import ServoSetup
 from darwind.feet import FEET_SETTINGS
@@ -209,7 +209,7 @@ class ButtonsSection:
                                 "this long to count")
     long_press_s: float = setting(Number(float, 0.5, 10.0, "s"), "START held this long: the "
                                   "safe state, like estop")
-    modes: tuple = setting(Items(Choice(USER_MODES), 1, len(PANEL_PATTERNS)), "what MODE "
+    modes: tuple = setting(Items(Choice(USER_MODE_NAMES), 1, len(PANEL_PATTERNS)), "what MODE "
                            "cycles through, the first selected at start-up and after a stop; "
                            "START starts or stops the one selected")
 

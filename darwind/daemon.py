@@ -171,7 +171,7 @@ class Daemon:
         self.args = args
         self.clock, self.sleep = clock, sleep
         self.config = config
-        self.calibration = calibration
+        self.calibration = calibration   # start-up's; the loop keeps the one in force
         # every motion file checked now: a bad one stops the daemon before anything moves
         self.motions = load_motions([*shipped_paths(), *config.motion.files]).motions
         self.sim: SimChoice | None = None
@@ -303,10 +303,12 @@ class Daemon:
     def start_robot(self, bus: Bus) -> Loop:
         """Bring the robot up and return a loop that will move it slowly to standing (after a
         reconnect from the safe state: a loop that takes the safe state again)."""
-        body = BodyIO(self.calibration, JOINTS, feet=self.config.feet != "off")
+        loop = self.loop
+        # after a reconnect, the calibration in force (a calibration.reload's, perhaps)
+        calibration = self.calibration if loop is None else loop.calibration
+        body = BodyIO(calibration, JOINTS, feet=self.config.feet != "off")
         _, measured = bring_up(bus, body, boot_wait_s=self.config.boot_wait_s,
                                servos=self.config.servo_setup, feet=self.config.feet)
-        loop = self.loop
         stay_safe = False
         if loop is None:
             loop = Loop(bus, body, self.config.loop_config, inbox=self.inbox, vision=self.vision,
@@ -315,15 +317,9 @@ class Daemon:
             loop.stop_requested = self.stop
         else:  # after a reconnect: same loop state and subscribers, fresh body and bus
             stay_safe = loop.mode == "safe"
-            loop.bus, loop.body = bus, body
-            loop.gait.stop()
-            loop.gait.reset()
-            loop.feet_changed()
+            loop.reattach(bus, body)
         loop.begin(measured, stay_safe)
-        if loop.torque:               # not limp in the safe state
-            goals, _ = body.encode(loop.targets)
-            bus.send(goals)           # goal = where each servo is, before torque comes on
-            loop._torque(True)
+        loop.engage()                 # goal = where each servo is, then torque on
         return loop
 
     def _ready(self) -> None:
@@ -388,7 +384,7 @@ class Daemon:
                     break
                 except PortGone as exc:
                     log.error("port lost: %s; stopping the loop and reopening", exc)
-                    self.loop._fault("port_lost", str(exc))  # until it stands again
+                    self.loop.port_lost(str(exc))  # until it stands again
                     if not self.reconnect():
                         break
             self.notifier.status("stopped: robot crouched")

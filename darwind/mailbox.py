@@ -19,7 +19,7 @@ from __future__ import annotations
 import collections
 import threading
 from dataclasses import dataclass, field
-from typing import Any, Generic, Iterator, TypeVar
+from typing import Any, Callable, Generic, Iterator, TypeVar
 
 T = TypeVar("T")
 
@@ -58,9 +58,11 @@ class InboxFull(RuntimeError):
 
 @dataclass
 class Pending:
-    """A command on its way to the loop, and its reply once the loop has applied it."""
+    """A command on its way to the loop, and its reply once the loop has applied it: the
+    loop's `result`, made into the reply by `reply` (if given) on the waiting side."""
 
     command: Any
+    reply: Callable[[Any], Any] | None = None
     _done: threading.Event = field(default_factory=threading.Event, repr=False)
     result: Any = None
     error: BaseException | None = None
@@ -84,7 +86,11 @@ class Pending:
                                f"within {timeout} s (is the daemon's loop running?)")
         if self.error is not None:
             raise self.error
-        return self.result
+        return self.answer()
+
+    def answer(self) -> Any:
+        """The reply to the result the loop gave (call once done, without error)."""
+        return self.result if self.reply is None else self.reply(self.result)
 
 
 class Inbox:
@@ -94,11 +100,12 @@ class Inbox:
         self._queue: collections.deque[Pending] = collections.deque()
         self.capacity = capacity
 
-    def submit(self, command: Any) -> Pending:
+    def submit(self, command: Any, reply: Callable[[Any], Any] | None = None) -> Pending:
+        """Queue `command` for the loop; `reply` makes the loop's result into the answer."""
         if len(self._queue) >= self.capacity:
             raise InboxFull(f"the loop's inbox holds {self.capacity} commands already; "
                             "slow down or check that the loop is running")
-        pending = Pending(command)
+        pending = Pending(command, reply)
         self._queue.append(pending)
         return pending
 

@@ -37,15 +37,15 @@ import numpy as np
 PARTS: tuple[tuple[str, str, str, str], ...] = (
     ("bulk_read", "darwind.bus", "Bus", "bulk_read"),
     ("decode", "darwind.robot.body", "BodyIO", "decode"),
-    ("supervise", "darwind.loop", "Loop", "_supervise"),
-    ("vision", "darwind.loop", "Loop", "_vision_step"),
-    ("behave", "darwind.loop", "Loop", "_behave"),
+    ("supervise", "darwind.loop.core", "Loop", "supervise"),
+    ("vision", "darwind.loop.camera", "CameraWatch", "step"),
+    ("behave", "darwind.loop.core", "Loop", "behave"),
     ("cpg", "darwind.cpg", "Cpg", "step"),
     ("encode", "darwind.robot.body", "BodyIO", "encode"),
     ("send", "darwind.bus", "Bus", "send"),
-    ("publish", "darwind.loop", "Loop", "_publish"),
-    ("report", "darwind.loop", "Loop", "_report"),
-    ("cycle", "darwind.loop", "Loop", "cycle"),
+    ("publish", "darwind.loop.record", "RecordWriter", "write"),
+    ("report", "darwind.loop.core", "Loop", "report"),
+    ("cycle", "darwind.loop.core", "Loop", "cycle"),
 )
 INSIDE = {"cpg": "behave"}   # a part timed inside another: subtracted from it
 CALIBRATION_CALLS = 20000

@@ -101,7 +101,15 @@ class Dispatcher:
         pending = wait.pending
         if pending.done:
             if pending.error is None:
-                return self.encoded(wait.id, pending.result)
+                try:
+                    answer = pending.answer()
+                except Exception as exc:  # a reply that cannot be made: a bug, said as one
+                    log.exception("%s: the loop's answer has no reply", wait.method)
+                    self.stats.errors += 1
+                    return self.encoded(wait.id, error=RpcError(
+                        jsonrpc.INTERNAL_ERROR, f"internal error: {wait.method}'s answer has "
+                        f"no reply ({exc}); the daemon's log has it"))
+                return self.encoded(wait.id, answer)
             self.stats.errors += 1
             error = pending.error
             if not isinstance(error, RpcError):

@@ -1,9 +1,10 @@
 """The command socket bound to a running daemon: method params from their owners, handlers that
-hand closures to the loop's inbox, and telemetry from the ring.
+hand commands (darwind.loop.commands) to the loop's inbox and make its answers into replies
+(darwind.control.replies), and telemetry from the ring.
 
 Validation happens here, in the server's thread, against the owners' tables (the CPG's parameter
 specs, the head's limits, the presets, the postures, the telemetry record); the loop only ever
-runs a closure that was already checked. Slow work (reading calibration and preset YAML) is done
+applies a command that was already checked. Slow work (reading calibration and preset YAML) is done
 here too, and only its result crosses into the loop. Parsing YAML is milliseconds of Python that
 hold the interpreter lock, which the loop's thread then waits for when it wakes; so the handlers
 parse the shipped presets and the calibration when they are made, before the daemon starts its
@@ -23,11 +24,16 @@ from typing import TYPE_CHECKING, Any, Callable, Iterator, Mapping
 from darwind.behaviour.buttons import EVENTS as BUTTON_EVENTS
 from darwind.control.jsonrpc import COMMAND_FAILED, INVALID_PARAMS, Param, RpcError
 from darwind.control.methods import Tables, build_methods
+from darwind.control.replies import reply
 from darwind.control.server import ControlServer, ServerConfig, socket_path
 from darwind.cpg.core import MECHANISMS
 from darwind.cpg.params import ParamError, load_preset, preset_names
 from darwind.gait import COMMAND_PARAMS, ENGINE_TITLES, ENGINES
 from darwind.settings.keys import Key
+from darwind.loop.commands import (ApplyCalibration, Estop, GaitPreset, GetStatus, GetUp,
+                                   PlayMotion, SetEngine, SetHead, SetMode, SetPosture,
+                                   SetRegulation, SetTorque, StopMotion, WalkSet, WalkStart,
+                                   WalkStop)
 from darwind.mailbox import Pending
 from darwind.motion.library import listing
 from darwind.motion.model import Motion
@@ -150,7 +156,8 @@ def next_wake_of(loop: Loop) -> Callable[[float], float | None]:
 
 
 def handlers_for(daemon: Daemon) -> dict[str, Callable[[dict[str, Any]], Any]]:
-    """One handler per daemon method: each returns the Pending of a closure for the loop.
+    """One handler per daemon method: each hands the loop a command (darwind.loop.commands)
+    and returns its Pending, whose answer is the reply (darwind.control.replies).
 
     Every shipped preset and the calibration are parsed here, once (see the module's docstring).
     """
@@ -158,15 +165,15 @@ def handlers_for(daemon: Daemon) -> dict[str, Callable[[dict[str, Any]], Any]]:
     assert loop is not None
     inbox = loop.inbox
 
-    def on_loop(fn: Callable[[Loop], Any]) -> Pending:
-        return inbox.submit(fn)
+    def on_loop(command: Any, answer: Callable[[Any], Any] = reply) -> Pending:
+        return inbox.submit(command, answer)
 
     def walk_set(p: dict[str, Any]) -> Pending:
         values = {k: v for k, v in p.items() if v is not None}
         if not values:
             raise RpcError(INVALID_PARAMS, "walk.set: name at least one parameter, e.g. "
                            '{"compass": 8}')
-        return on_loop(lambda lp: lp.walk_set(values))
+        return on_loop(WalkSet(values))
 
     presets: dict[str, dict[str, Any]] = {}
 
@@ -180,27 +187,14 @@ def handlers_for(daemon: Daemon) -> dict[str, Callable[[dict[str, Any]], Any]]:
         return dict(presets[name])
 
     def gait_preset(p: dict[str, Any]) -> Pending:
-        name = p["name"]
-        values = preset(name)
-        def apply(lp: Loop) -> dict[str, Any]:
-            applied = lp.gait_preset(name, values)
-            return lp.walk_params() | applied     # the command in force, then the preset
-        return on_loop(apply)
+        return on_loop(GaitPreset(p["name"], preset(p["name"])))
 
     def regulation_set(p: dict[str, Any]) -> Pending:
-        # The master switch follows the mechanisms: on while any of them is, so that switching
-        # everything off and then one mechanism on leaves exactly that one on.
-        enabled = p["enabled"]
         named = p.get("mechanism")
-        switches = {f"reg_{m}": enabled for m in (MECHANISMS if named is None else (named,))}
+        switches = {f"reg_{m}": p["enabled"] for m in (MECHANISMS if named is None
+                                                        else (named,))}
         params = {k: v for k, v in p.items() if k in REGULATION_PARAMS and v is not None}
-
-        def apply(lp: Loop) -> dict[str, Any]:
-            lp.require_cpg("phase regulation")
-            on = {m: switches.get(f"reg_{m}", bool(lp.cpg.get(f"reg_{m}"))) for m in MECHANISMS}
-            lp.walk_set({**params, **switches, "regulation": any(on.values())})
-            return _regulation_result(lp, params)
-        return on_loop(apply)
+        return on_loop(SetRegulation(switches, params))
 
     motion_listing = listing(loop.motions)   # what motion.list answers, made once
     reloaded = CachedCalibration()
@@ -212,32 +206,28 @@ def handlers_for(daemon: Daemon) -> dict[str, Callable[[dict[str, Any]], Any]]:
         reloaded.load(daemon.args.calibration)
 
     def calibration_reload(p: dict[str, Any]) -> Pending:
-        calibration = reloaded.load(daemon.args.calibration)
-
-        def apply(lp: Loop) -> dict[str, Any]:
-            lp.apply_calibration(calibration)
-            daemon.calibration = calibration
-            return {"file": daemon.args.calibration or "calibration/default.yaml"}
-        return on_loop(apply)
+        file = daemon.args.calibration or "calibration/default.yaml"
+        return on_loop(ApplyCalibration(reloaded.load(daemon.args.calibration)),
+                       lambda _applied: {"file": file})
 
     return {
-        "status": lambda p: on_loop(lambda lp: lp.status()),
-        "walk.start": lambda p: on_loop(lambda lp: lp.walk_start()),
-        "walk.stop": lambda p: on_loop(lambda lp: lp.walk_stop()),
+        "status": lambda p: on_loop(GetStatus()),
+        "walk.start": lambda p: on_loop(WalkStart()),
+        "walk.stop": lambda p: on_loop(WalkStop()),
         "walk.set": walk_set,
         "gait.preset": gait_preset,
-        "gait.engine": lambda p: on_loop(lambda lp: lp.set_engine(p["name"])),
-        "mode.set": lambda p: on_loop(lambda lp: lp.set_mode(p["mode"])),
-        "head.set": lambda p: on_loop(lambda lp: lp.set_head(p.get("pan"), p.get("tilt"))),
-        "torque.set": lambda p: on_loop(lambda lp: lp.set_torque(p["enabled"])),
-        "posture.set": lambda p: on_loop(lambda lp: lp.set_posture(p["name"])),
+        "gait.engine": lambda p: on_loop(SetEngine(p["name"])),
+        "mode.set": lambda p: on_loop(SetMode(p["mode"])),
+        "head.set": lambda p: on_loop(SetHead(p.get("pan"), p.get("tilt"))),
+        "torque.set": lambda p: on_loop(SetTorque(p["enabled"])),
+        "posture.set": lambda p: on_loop(SetPosture(p["name"])),
         "regulation.set": regulation_set,
         "calibration.reload": calibration_reload,
-        "estop": lambda p: on_loop(lambda lp: lp.estop()),
-        "motion.play": lambda p: on_loop(lambda lp: lp.play_motion(p["name"], p["hold"])),
-        "motion.stop": lambda p: on_loop(lambda lp: lp.stop_motion(p["brake"])),
+        "estop": lambda p: on_loop(Estop()),
+        "motion.play": lambda p: on_loop(PlayMotion(p["name"], p["hold"])),
+        "motion.stop": lambda p: on_loop(StopMotion(p["brake"])),
         "motion.list": lambda p: motion_listing,   # the library does not change: no loop
-        "getup": lambda p: on_loop(lambda lp: lp.getup()),
+        "getup": lambda p: on_loop(GetUp()),
     }
 
 
@@ -277,15 +267,6 @@ def _contents(path: str | Path) -> bytes | None:
         return Path(path).read_bytes()
     except OSError:
         return None
-
-
-def _regulation_result(loop: Loop, params: Mapping[str, Any]) -> dict[str, Any]:
-    """Each mechanism's state now, and the regulation parameters just set."""
-    cpg = loop.cpg
-    on = bool(cpg.get("regulation"))
-    out: dict[str, Any] = {m: on and bool(cpg.get(f"reg_{m}")) for m in MECHANISMS}
-    out.update({n: cpg.get(n) for n in params})
-    return out
 
 
 def server_config(config: DaemonConfig, path: str) -> ServerConfig:

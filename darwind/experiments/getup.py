@@ -32,6 +32,7 @@ from typing import TYPE_CHECKING, Any, Callable, Sequence
 
 from darwind.experiments.harness import (Experiment, Options, fallen, figure, output_path, save,
                                          write_csv, wrote)
+from darwind.loop.commands import GetUp, WalkStart
 from darwind.telemetry.record import FAULT_BITS
 
 if TYPE_CHECKING:
@@ -171,7 +172,7 @@ def _get_up(rig: Rig, trial: Trial, t0: float,
             if loop.faults & _FALL:
                 state["detected"] = t
                 if trial.recover == "command":
-                    loop.inbox.submit(lambda lp: lp.getup())
+                    loop.inbox.submit(GetUp())
             return t > 3.0          # pushed, and not fallen within 3 s: no trial
         if loop.player.lying is not None:
             trial.lying = loop.player.lying
@@ -222,7 +223,7 @@ def _walk(rig: Rig, trial: Trial, t0: float,
         return "walk" in start and (fallen(r) or loop.mode == "safe")
 
     rig.run(STAND_STILL_S, until=lambda: each(rig))
-    loop.inbox.submit(lambda lp: lp.walk_start())     # what darwinctl walk start sends
+    loop.inbox.submit(WalkStart())     # what darwinctl walk start sends
     start["walk"] = rig.time
     x0, y0, _ = rig.truth.truth_torso_position()
     rig.run(WALK_S, until=lambda: each(rig))

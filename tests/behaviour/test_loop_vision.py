@@ -125,7 +125,7 @@ def test_camera_lost_stops_following_raises_the_fault_and_frames_bring_it_back(l
         assert loop.faults & CAMERA_LOST
     run(loop, 124)  # silent between two reports, longer than the silence limit: the reason stays
     assert not loop.cpg.walking and loop.cpg.amplitudes["A_compass"] == 0.0   # ramped down
-    assert loop.mode == "ball_follow" and loop.status()["faults"]["camera_lost"] == lost.reason
+    assert loop.mode == "ball_follow" and loop.status().faults["camera_lost"] == lost.reason
     run(loop, 1, every=ball())  # frames again
     assert not loop.faults & CAMERA_LOST and "camera_lost" not in loop.fault_text
     run(loop, 100, every=ball())
@@ -165,6 +165,6 @@ def test_a_stop_request_ends_ball_following_although_the_ball_is_in_view(
             loop.vision.put(ball())
         clock.advance(loop.dt)
         loop.cycle()
-        if loop._shutdown_step():
+        if loop.shutdown_step():
             break
     assert loop.mode == "safe" and not loop.cpg.walking and loop.cpg.stopped

@@ -18,6 +18,7 @@ from typing import Any, Callable, Iterator
 import pytest
 
 import darwind.sim  # noqa: F401  (registers dxlsim://, the simulated robot the loop runs on)
+from darwind.control.replies import reply
 from darwind.behaviour.buttons import MODE, START, START_LONG
 from darwind.behaviour.leds import PANEL_PATTERNS, colour
 from darwind.bus import Bus, open_port
@@ -121,7 +122,7 @@ def test_mode_selects_start_walks_and_start_again_stops(rig: Rig) -> None:
     rig.until(lambda: loop.cpg.stopped, 10.0, "the walk's ramp-down")
     rig.run(0.02)
     assert rig.leds == (PANEL_PATTERNS[1], 0, GREEN)          # walk still selected, ready
-    status = loop.status()
+    status = reply(loop.status())
     assert status["buttons"]["selected"] == "walk" and status["buttons"]["events"] == 3
     assert status["leds"] == {"enabled": True, "panel": PANEL_PATTERNS[1], "head": 0,
                               "eye": GREEN, "eyes": "ready", "ball": False}
@@ -194,7 +195,7 @@ def test_buttons_switched_off_are_ignored() -> None:
         rig.press(BUTTON_START)
         rig.run(2.5, BUTTON_START)
         assert rig.loop.mode == "idle" and rig.loop.buttons.count == 0
-        assert rig.loop.status()["buttons"]["enabled"] is False
+        assert reply(rig.loop.status())["buttons"]["enabled"] is False
 
 
 def test_leds_switched_off_are_never_written() -> None:
@@ -256,7 +257,7 @@ def test_the_battery_cutoff_finishes_the_step_crouches_and_switches_torque_off(
     # the 0.5 s filter crosses 10 V from 12 V after 0.5 ln(2.3 / 0.3) s, then 5 s held
     assert tripped / CYCLES_PER_S == pytest.approx(5.0 + 0.5 * math.log(2.3 / 0.3), abs=0.05)
     assert not loop.cpg.walking and loop.mode == "walk"        # the walk ramps down first
-    assert "cut-off" in loop.status()["faults"]["battery_cutoff"]
+    assert "cut-off" in reply(loop.status())["faults"]["battery_cutoff"]
     rig.until(lambda: loop.mode == "safe", 10.0, "the crouch after the ramp-down")
     assert loop.cpg.stopped and loop.torque
     rig.until(lambda: not loop.torque, 3.0, "torque off after the crouch")
@@ -267,7 +268,7 @@ def test_the_battery_cutoff_finishes_the_step_crouches_and_switches_torque_off(
         eyes.add(rig.leds[2])
     assert eyes == {0, RED}                                    # the cut-off blinks
     assert "battery cut-off: torque off" in caplog.text
-    status = loop.status()
+    status = reply(loop.status())
     assert status["battery"]["cutoff"] and status["mode"] == "safe"
     for refused in (loop.walk_start, lambda: loop.set_mode("idle"),
                     lambda: loop.set_torque(True)):
@@ -281,7 +282,7 @@ def test_the_battery_cutoff_finishes_the_step_crouches_and_switches_torque_off(
     rig.volts(12.0)                               # the supply plugged in
     rig.run(3.0)
     assert not loop.faults & FAULT_BITS["battery_cutoff"]
-    assert loop.set_mode("idle") == {"mode": "starting", "then": "idle"}
+    assert reply(loop.set_mode("idle")) == {"mode": "starting", "then": "idle"}
 
 
 def test_no_walk_under_the_cutoff_even_before_it_trips(rig: Rig) -> None:

@@ -10,13 +10,16 @@ decisions read.
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Callable
+from typing import Any
 
 import pytest
 
 from darwind.config import load_config
+from darwind.control.replies import reply
 from darwind.experiments.rig import Rig
-from darwind.loop import AUTO_GETUPS, CommandError, Loop
+from darwind.loop import AUTO_GETUPS, CommandError
+from darwind.loop.commands import (Estop, GetStatus, GetUp, PlayMotion, SetMode, SetPosture,
+                                   StopMotion, WalkStart, WalkStop)
 from darwind.motion.library import load_motions
 from darwind.robot.joints import BY_NAME
 from darwind.telemetry.record import MODES
@@ -25,10 +28,10 @@ WALK_READY = load_motions().get("walk_ready").poses[0].joints
 ARM, LEG = BY_NAME["r_shoulder_pitch"], BY_NAME["r_knee"]
 
 
-def command(rig: Rig, fn: Callable[[Loop], Any]) -> Any:
+def command(rig: Rig, what: Any) -> Any:
     """Send a command as the socket does (through the loop's inbox), run the cycle that applies
-    it and return its answer (raising the loop's CommandError)."""
-    pending = rig.loop.inbox.submit(fn)
+    it and return the socket's reply (raising the loop's CommandError)."""
+    pending = rig.loop.inbox.submit(what, reply)
     rig.run(rig.loop.dt)
     return pending.wait(0)
 
@@ -52,9 +55,9 @@ def p_gain(rig: Rig, joint: Any) -> int:
 def test_a_motion_plays_in_the_cycle_then_the_robot_stands_in_its_offset_posture(rig):
     loop = rig.loop
     assert p_gain(rig, ARM) == 8 and p_gain(rig, LEG) == 32     # daemon.yaml's, arms soft
-    answer = command(rig, lambda lp: lp.play_motion("walk_ready"))
+    answer = command(rig, PlayMotion("walk_ready"))
     assert answer == {"motion": "walk_ready", "mode": "motion", "hold": False}
-    status = command(rig, lambda lp: lp.status())
+    status = command(rig, GetStatus())
     assert status["mode"] == "motion"
     assert status["motion"] | {"recover": None} == {
         "playing": "walk_ready", "pose": 0, "getup": None, "lying": None, "last": "",
@@ -83,10 +86,10 @@ def test_the_first_move_to_the_motion_is_rate_limited_like_the_start_up_ramp(rig
     loop = rig.loop
     limit = loop.config.max_joint_speed_dps
     # far from the motion's first pose: the crouch (posture.set), then the motion
-    command(rig, lambda lp: lp.set_posture("crouch"))
+    command(rig, SetPosture("crouch"))
     rig.run(3.0)
     before = list(loop.targets)
-    command(rig, lambda lp: lp.play_motion("walk_ready"))
+    command(rig, PlayMotion("walk_ready"))
     speeds: list[float] = []
 
     def speed(r: Rig) -> None:
@@ -105,38 +108,38 @@ def test_motions_are_refused_while_walking_until_the_walk_has_ramped_down(rig):
     loop = rig.loop
     with pytest.raises(CommandError, match="no motion 'dance'; known: getup_back, getup_front, "
                        "walk_ready"):
-        command(rig, lambda lp: lp.play_motion("dance"))
-    command(rig, lambda lp: lp.walk_start())
+        command(rig, PlayMotion("dance"))
+    command(rig, WalkStart())
     rig.run(2.0)
     with pytest.raises(CommandError, match="while walking: walk.stop first"):
-        command(rig, lambda lp: lp.play_motion("walk_ready"))
-    command(rig, lambda lp: lp.walk_stop())
+        command(rig, PlayMotion("walk_ready"))
+    command(rig, WalkStop())
     with pytest.raises(CommandError, match="once the walk has ramped down"):
-        command(rig, lambda lp: lp.play_motion("walk_ready"))
+        command(rig, PlayMotion("walk_ready"))
     rig.run(10.0, until=lambda: loop.cpg.stopped)
-    assert command(rig, lambda lp: lp.play_motion("walk_ready"))["mode"] == "motion"
+    assert command(rig, PlayMotion("walk_ready"))["mode"] == "motion"
     with pytest.raises(CommandError, match="cannot walk in mode 'motion': motion.stop first"):
-        command(rig, lambda lp: lp.walk_start())
+        command(rig, WalkStart())
     with pytest.raises(CommandError, match="motion.stop first"):
-        command(rig, lambda lp: lp.set_mode("idle"))
+        command(rig, SetMode("idle"))
 
 
 def test_an_estop_aborts_the_motion_in_the_cycle_it_arrives(rig):
     loop = rig.loop
-    command(rig, lambda lp: lp.play_motion("walk_ready"))
+    command(rig, PlayMotion("walk_ready"))
     rig.run(0.3)
     playing = list(loop.targets)
-    command(rig, lambda lp: lp.estop())
+    command(rig, Estop())
     assert loop.mode == "safe" and not loop.player.busy
     assert loop.player.outcome == "walk_ready aborted: estop: emergency stop requested"
     assert p_gain(rig, ARM) == 8
     # that cycle's goals are the crouch move's first step, not the motion's next one
-    crouch = loop._crouch()
+    crouch = loop.crouch()
     assert all(min(a, c) - 1e-9 <= t <= max(a, c) + 1e-9
                for t, a, c in zip(loop.targets, playing, crouch))
-    assert loop._move is not None and loop._move.end == crouch
+    assert loop.moving_to == crouch
     with pytest.raises(CommandError, match=r"no motion is playing \(last: walk_ready aborted"):
-        command(rig, lambda lp: lp.stop_motion())
+        command(rig, StopMotion())
 
 
 def test_a_fall_aborts_the_motion_in_the_cycle_it_is_detected():
@@ -144,7 +147,7 @@ def test_a_fall_aborts_the_motion_in_the_cycle_it_is_detected():
     try:
         loop = rig.loop
         assert rig.time < 4.2
-        command(rig, lambda lp: lp.play_motion("walk_ready"))
+        command(rig, PlayMotion("walk_ready"))
         seen: list[tuple[bool, str]] = []
         rig.run(3.0, until=lambda: bool(loop.faults & 1),
                 each=lambda r: seen.append((bool(r.loop.faults & 1), r.loop.mode)))
@@ -157,21 +160,21 @@ def test_a_fall_aborts_the_motion_in_the_cycle_it_is_detected():
 
 def test_brake_holds_where_the_joints_are_and_the_walk_then_starts_from_the_stance(rig):
     loop = rig.loop
-    command(rig, lambda lp: lp.play_motion("walk_ready"))
+    command(rig, PlayMotion("walk_ready"))
     rig.run(0.5)
-    answer = command(rig, lambda lp: lp.stop_motion(brake=True))
+    answer = command(rig, StopMotion(brake=True))
     assert answer == {"stopped": "walk_ready", "brake": True, "mode": "idle"}
     held = list(loop.targets)
     rig.run(1.0)
     assert loop.targets == held and loop.mode == "idle"
-    command(rig, lambda lp: lp.walk_start())
-    assert loop._move is not None and loop._move.end == loop.stance()
+    command(rig, WalkStart())
+    assert loop.moving_to == loop.stance()
     moving: list[float] = []
     walking: list[float] = []
     before = list(loop.targets)
 
     def step(r: Rig) -> None:
-        (moving if r.loop._move is not None else walking).append(
+        (moving if r.loop.moving_to is not None else walking).append(
             max(abs(a - b) for a, b in zip(r.loop.targets, before)))
         before[:] = r.loop.targets
 
@@ -185,7 +188,7 @@ def test_brake_holds_where_the_joints_are_and_the_walk_then_starts_from_the_stan
 def test_the_mode_button_stops_a_motion_where_it_is(rig):
     from protocol.tables.cm730 import BUTTON_MODE
     loop = rig.loop
-    command(rig, lambda lp: lp.play_motion("walk_ready"))
+    command(rig, PlayMotion("walk_ready"))
     rig.run(0.3)
     rig.robot.cm730.buttons = BUTTON_MODE       # pressed, then let go: the press is the release
     rig.run(0.2)
@@ -200,7 +203,7 @@ def test_the_mode_button_stops_a_motion_where_it_is(rig):
 
 def test_hold_keeps_the_motions_last_pose(rig):
     loop = rig.loop
-    command(rig, lambda lp: lp.play_motion("walk_ready", hold=True))
+    command(rig, PlayMotion("walk_ready", hold=True))
     rig.run(5.0, until=lambda: loop.mode != "motion")
     rig.run(1.0)
     assert loop.mode == "idle"
@@ -226,11 +229,11 @@ def test_getup_on_command_waits_for_stillness_then_plays_the_motion_the_imu_asks
         assert loop.mode == "safe" and loop.fault_text["fall"] == "fallen forward"
         rig.run(1.0)
         assert loop.mode == "safe"                     # command: stays down until asked
-        assert command(rig, lambda lp: lp.getup()) == {"mode": "motion", "getup": "settling"}
+        assert command(rig, GetUp()) == {"mode": "motion", "getup": "settling"}
         with pytest.raises(CommandError, match="already getting up"):
-            command(rig, lambda lp: lp.getup())
+            command(rig, GetUp())
         rig.run(3.0, until=lambda: loop.player.playing is not None)
-        assert loop.status()["motion"] | {"pose": 0} == {
+        assert reply(loop.status())["motion"] | {"pose": 0} == {
             "playing": "getup_front", "pose": 0, "getup": "playing", "lying": "front",
             "last": "", "recover": "command"}
         assert loop.faults & 1                          # down until it is up
@@ -243,21 +246,21 @@ def test_getup_on_command_waits_for_stillness_then_plays_the_motion_the_imu_asks
 
 def test_getup_needs_a_fall_and_fall_recover_not_off(rig):
     with pytest.raises(CommandError, match=r"not down \(mode 'idle'\)"):
-        command(rig, lambda lp: lp.getup())
+        command(rig, GetUp())
     off = Rig(physics=False, config=recovering("off")).standing()
     try:
-        command(off, lambda lp: lp.estop())
+        command(off, Estop())
         with pytest.raises(CommandError, match="fall.recover is off"):
-            command(off, lambda lp: lp.getup())
+            command(off, GetUp())
     finally:
         off.close()
 
 
 def test_getup_after_an_estop_upright_stands_up_as_at_start_up(rig):
     loop = rig.loop
-    command(rig, lambda lp: lp.estop())
+    command(rig, Estop())
     rig.run(1.0)
-    command(rig, lambda lp: lp.getup())
+    command(rig, GetUp())
     assert "estop" not in loop.fault_text
     rig.run(10.0, until=lambda: loop.mode == "idle")
     assert loop.mode == "idle" and loop.player.lying == "upright"
@@ -284,7 +287,7 @@ def test_auto_gets_up_by_itself_and_gives_up_after_repeated_falls():
         assert motions == ["getup_front"] * AUTO_GETUPS
         rig.run(5.0)
         assert loop.mode == "safe" and not loop.player.busy   # stays down
-        command(rig, lambda lp: lp.getup())                   # a command starts it again
+        command(rig, GetUp())                   # a command starts it again
         assert loop.player.getting_up
     finally:
         rig.close()
@@ -294,7 +297,7 @@ def test_lying_on_a_side_the_get_up_gives_up_and_says_why():
     rig = fallen_rig("command", "sideways")
     try:
         loop = rig.loop
-        command(rig, lambda lp: lp.getup())
+        command(rig, GetUp())
         rig.run(5.0, until=lambda: not loop.player.busy)
         assert loop.mode == "safe" and loop.faults & 1
         assert loop.player.outcome.startswith("lying on its side: no get-up motion for that")

@@ -12,6 +12,7 @@ from typing import Iterator
 import numpy as np
 import pytest
 
+from darwind.control.replies import reply
 from darwind.cpg.params import ParamError
 from darwind.experiments.rig import Rig
 from darwind.gait import ENGINES
@@ -44,21 +45,22 @@ def stance_of(loop: Loop, engine: str) -> list[float]:
 
 
 def leg_targets(loop: Loop) -> list[float]:
-    return [loop.targets[loop._slot[j.id]] for j in CPG_TARGET_JOINTS]
+    slot = {j.id: k for k, j in enumerate(loop.body.joints)}
+    return [loop.targets[slot[j.id]] for j in CPG_TARGET_JOINTS]
 
 
 @pytest.mark.parametrize("rig", ENGINES, indirect=True)
 def test_daemon_yaml_chooses_the_engine_the_daemon_stands_and_walks_with(rig: Rig) -> None:
     loop = rig.loop
     name = loop.gait.name
-    assert loop.status()["engine"] == name
+    assert reply(loop.status())["engine"] == name
     assert leg_targets(loop) == pytest.approx(stance_of(loop, name), abs=1e-6)
     loop.walk_start()
     rig.run(3.0)
     record = rig.loop.ring.latest()
     assert ENGINES[record["engine"]] == name and record["walking"] == 1
     assert record["gait_us"] > 0.0          # the engine's step, timed in this cycle
-    assert loop.status()["walking"] and loop.gait.walking
+    assert reply(loop.status())["walking"] and loop.gait.walking
 
 
 def test_switching_engines_while_walking_is_refused_and_after_the_stop_moves_to_the_new_stance(
@@ -76,7 +78,7 @@ def test_switching_engines_while_walking_is_refused_and_after_the_stop_moves_to_
     assert loop.gait.name == "zmp"
     rig.run(10.0, until=lambda: loop.gait.stopped)
     assert loop.gait.stopped
-    answer = loop.set_engine("cpg")
+    answer = reply(loop.set_engine("cpg"))
     assert answer == {"engine": "cpg", "command": loop.walk_params()}
     assert set(answer["command"]) == {"compass", "turn", "lateral", "omega"}
     start = leg_targets(loop)
@@ -96,11 +98,11 @@ def test_switching_engines_while_walking_is_refused_and_after_the_stop_moves_to_
 
 def test_the_walk_command_maps_onto_the_zmp_walkers_speeds(rig: Rig) -> None:
     loop = rig.loop
-    answer = loop.walk_set({"compass": 6.0, "turn": 4.0, "lateral": 0.02})
+    answer = reply(loop.walk_set({"compass": 6.0, "turn": 4.0, "lateral": 0.02}))
     assert answer["vx"] == pytest.approx(6.0 * COMPASS_M_S_PER_DEG)
     assert answer["vyaw"] == pytest.approx(4.0 * 1.5625) and answer["vy"] == 0.02
     assert (answer["compass"], answer["turn"], answer["lateral"]) == (6.0, 4.0, 0.02)
-    answer = loop.walk_set({"vx": 0.05, "step_height": 0.02})
+    answer = reply(loop.walk_set({"vx": 0.05, "step_height": 0.02}))
     assert answer["vx"] == 0.05 and answer["step_height"] == 0.02 and answer["vy"] == 0.02
     with pytest.raises(ParamError, match="compass and vx both set the ZMP engine's vx"):
         loop.walk_set({"compass": 3.0, "vx": 0.03})
@@ -126,7 +128,7 @@ def test_each_engines_names_are_refused_by_the_other_naming_the_engine(rig: Rig)
         loop.walk_set({"vy": 0.02})
     with pytest.raises(ParamError, match="the CPG cannot step sideways.*use the ZMP engine"):
         loop.walk_set({"lateral": 0.02})
-    assert loop.walk_set({"compass": 7.0, "lateral": 0.0})["compass"] == 7.0
+    assert reply(loop.walk_set({"compass": 7.0, "lateral": 0.0}))["compass"] == 7.0
     assert loop.cpg.get("A_compass") == 7.0
 
 
@@ -163,7 +165,7 @@ def test_a_zmp_target_past_a_joint_limit_is_held_sent_at_the_limit_and_reported(
         target = record["target"]
         worst[0] = max(worst[0], float(np.max(LO - target)), float(np.max(target - HI)))
         if record["cycle"] % 10 == 0:
-            held.update(" ".join(r.loop.status()["held"]).replace(",", " ").split())
+            held.update(" ".join(reply(r.loop.status())["held"]).replace(",", " ").split())
 
     with caplog.at_level(logging.WARNING, logger="darwind.loop"):
         rig.run(6.0, each=watch)
@@ -172,7 +174,7 @@ def test_a_zmp_target_past_a_joint_limit_is_held_sent_at_the_limit_and_reported(
     assert any("held at the joint limit" in m for m in caplog.messages)
     loop.walk_set({"step_height": 0.03, "vx": 0.05})
     rig.run(6.0)
-    assert loop.status()["held"] == []
+    assert reply(loop.status())["held"] == []
 
 
 def test_ball_following_steers_the_zmp_walker(rig: Rig) -> None:
@@ -200,10 +202,10 @@ def test_the_safety_reactions_stop_the_zmp_walker(rig: Rig) -> None:
     loop = rig.loop
     loop.walk_start()
     rig.run(2.0)
-    assert loop.estop() == {"mode": "safe", "safe_state": "crouch"}
+    assert reply(loop.estop()) == {"mode": "safe", "safe_state": "crouch"}
     assert not loop.gait.walking and loop.faults & FAULT_BITS["estop"]
     rig.run(1.0)
-    assert loop.status()["engine"] == "zmp" and loop.status()["walking"] is False
-    assert loop.set_mode("idle") == {"mode": "starting", "then": "idle"}
+    assert reply(loop.status())["engine"] == "zmp" and reply(loop.status())["walking"] is False
+    assert reply(loop.set_mode("idle")) == {"mode": "starting", "then": "idle"}
     rig.run(5.0, until=lambda: loop.mode == "idle")
     assert leg_targets(loop) == pytest.approx(stance_of(loop, "zmp"), abs=0.05)

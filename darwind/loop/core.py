@@ -1,21 +1,14 @@
-"""The real-time loop: the imperative shell around the pure parts, one 8 ms cycle at a time.
+"""The Loop: the one owner of the real-time loop's state, and the cycle that changes it.
 
-Each cycle (the README's "How it is built" says the same in short):
+Its small parts live beside it in this package: the modes and their transition table
+(darwind.loop.modes), the faults (faults), camera liveness (camera), the telemetry record
+(record), the commands and their outcomes (commands), the configuration (config) and a timed
+move (moves). The Loop is the imperative shell around them and the pure parts of darwind.
 
-1. wait for the absolute deadline (darwind.ticker);
-2. one BULK_READ, folded into the sensor frame (darwind.robot.body);
-3. apply the commands that arrived (darwind.mailbox.Inbox: closures run here, on the loop's
-   thread, so nothing else ever touches the loop's state); supervise (fall, stale devices,
-   servo error bits); behave (mode: idle, walk, ball following, head, safe, a motion:
-   darwind.motion.player); step the CPG;
-4. one SYNC_WRITE of goal positions (other writes only when something changed: torque, gains);
-5. publish one telemetry record to the ring; ping the systemd watchdog.
-
-Only this module knows about time. Faults never raise out of a cycle: they set fault bits and
-move the robot to a safe behaviour. Two things do end `run`: the port vanishing (PortGone: the
-daemon reopens it and starts again in a safe state) and a stop request (SIGTERM: walking stops,
-the robot crouches, `run` returns). A later `run` (after a reconnect) keeps the time base: the
-telemetry's time and cycle numbers go on, the gap shows as missing cycles, not as overruns.
+Why this file is longer than the house's ~500 lines: it is one class, whose state (mode,
+targets, the move or posture in force, the motion, the cut-off's sequence) every step of the
+cycle and every command reads and changes together. Splitting the class over files would only
+scatter that state; what holds no shared state has moved out into the parts above.
 """
 
 from __future__ import annotations
@@ -25,22 +18,38 @@ import logging
 import math
 import threading
 import time
-from dataclasses import dataclass
 from typing import Any, Callable, Mapping
 
-from darwind.behaviour.ball_follow import BallFollowConfig, BallFollower
-from darwind.behaviour.battery import CLEARED, TRIPPED, BatteryConfig, BatteryMonitor
+from darwind.behaviour.ball_follow import BallFollower
+from darwind.behaviour.battery import CLEARED, TRIPPED, BatteryMonitor
 from darwind.behaviour.buttons import (BEGIN, BUSY, EVENTS as BUTTON_EVENTS, MODE as MODE_PRESS,
-                                       STAND_UP, START_LONG, STOP, ButtonConfig, Buttons,
-                                       ModeMenu, start_action)
-from darwind.behaviour.fall import NONE as NOT_FALLEN, FallDetector, FallThresholds
-from darwind.behaviour.head import HeadConfig, HeadTracker, clamp
-from darwind.behaviour.leds import LedConfig, Leds, eye_state
+                                       STAND_UP, START_LONG, STOP, Buttons, ModeMenu,
+                                       start_action)
+from darwind.behaviour.fall import NONE as NOT_FALLEN, FallDetector
+from darwind.behaviour.head import HeadTracker, clamp
+from darwind.behaviour.leds import Leds, eye_state
 from darwind.bus import Bus, PortGone
 from darwind.cpg import Cpg
+from darwind.cpg.core import MECHANISMS
 from darwind.cpg.params import load_preset
 from darwind.gait import (ENGINE_TITLES, ENGINES, WALK_COMMAND, GaitEngine, set_walk_params,
                           walk_params)
+from darwind.loop.camera import CameraWatch
+from darwind.loop.commands import (ApplyCalibration, CalibrationApplied, CommandError,
+                                   EngineSet, Estop, GaitPreset, GetStatus, GettingUp, GetUp,
+                                   HeadSet, ModeSet, MotionStarted, MotionStopped,
+                                   MotionStopping, PlayMotion, PostureSet, PresetApplied,
+                                   RegulationSet, SafeNow, SetEngine, SetHead, SetMode,
+                                   SetPosture, SetRegulation, SetTorque, Snapshot, StopMotion,
+                                   TorqueSet, Walking, WalkSet, WalkSettings, WalkStart,
+                                   WalkStop)
+from darwind.loop.config import AUTO_GETUPS, ENGINE_MOVE_S, STANCE_AFTER_MOTION_S, LoopConfig
+from darwind.loop.faults import (EYE_FAULTS, FALL, GETUP_BLOCKERS, LOW_VOLTAGE,
+                                 STALE_DEVICE, WALK_BLOCKERS, Faults)
+from darwind.loop.modes import (BALL_FOLLOW, CODES, IDLE, MOTION, SAFE, STARTING, USER_MODES,
+                                WALK, Mode, change)
+from darwind.loop.moves import Move
+from darwind.loop.record import NO_MOTION, RecordWriter
 from darwind.mailbox import Inbox, Latest
 from darwind.motion.getup import UPRIGHT
 from darwind.motion.library import load_motions
@@ -49,9 +58,9 @@ from darwind.motion.player import DONE, GETUP, RUNNING, SETTLING, MotionPlayer
 from darwind.robot.body import BodyIO
 from darwind.robot.joints import BY_NAME, CPG_TARGET_JOINTS
 from darwind.robot.postures import POSTURES
-from darwind.startup import ServoSetup, gains_frame
+from darwind.startup import gains_frame
 from darwind.systemd_notify import Notifier
-from darwind.telemetry.record import EVENT_BITS, FAULT_BITS, MODES, SLOTS, blank_values
+from darwind.telemetry.record import EVENT_BITS
 from darwind.telemetry.ring import TelemetryRing
 from darwind.ticker import Ticker
 from darwind.vision.observation import Observation, Status
@@ -60,65 +69,13 @@ from protocol import instructions
 from protocol.errors import StatusError
 from protocol.tables import cm730 as cm730_table
 
-log = logging.getLogger(__name__)
+log = logging.getLogger("darwind.loop")   # the name the loop's log lines have always had
 
 # A plain int: `int & IntFlag` goes through enum's Python-level operators (µs per servo).
 STOP_BITS = int(StatusError.OVERLOAD | StatusError.OVERHEATING | StatusError.INPUT_VOLTAGE
                 | StatusError.ANGLE_LIMIT)
-MODE_CODE = {name: i for i, name in enumerate(MODES)}
-USER_MODES = ("idle", "walk", "ball_follow", "head_manual")
-ENGINE_MOVE_S = 1.5   # a switch of engines moves the robot to the new one's stance this slowly
-VISION_START_S = 10.0  # silence allowed before vision's first message (spawn, imports, open)
-RECOVER = ("off", "command", "auto")   # after a fall: stay down, get up on `getup`, get up
-AUTO_GETUPS = 3        # fall.recover auto: get-ups in a row without a command in between
-STANCE_AFTER_MOTION_S = 0.5   # the shortest move from a motion's last pose to the stance
-
-
-class CommandError(ValueError):
-    """A command the loop cannot carry out in its present state; the message says why."""
-
-
-@dataclass(frozen=True)
-class LoopConfig:
-    """How the loop runs and reacts: darwind.config fills it from daemon.yaml, where every
-    default is."""
-
-    rate_hz: float
-    preset: str
-    engine: str                          # the gait engine at start-up (darwind.gait.ENGINES)
-    startup_move_s: float                # the slow move to the offset posture
-    max_joint_speed_dps: float           # and no joint faster than this on the way
-    stale_cycles: int                    # a device silent longer than this stops the walk
-    safe_state: str                      # "crouch" or "torque_off"
-    safe_move_s: float                   # time to reach the crouch in the safe state
-    shutdown_timeout_s: float            # SIGTERM: longest wait for the walk to ramp down
-    fall: FallThresholds
-    head: HeadConfig
-    ball_follow: BallFollowConfig
-    servos: ServoSetup                   # start-up's gains; a motion's P gains start from them
-    recover: str                         # after a fall: one of RECOVER
-    buttons: ButtonConfig                # the CM-730's MODE and START
-    leds: LedConfig                      # its LED panel, head and eyes
-    battery: BatteryConfig               # the low-battery warning and the cut-off
-
-
-@dataclass
-class Move:
-    """A timed, cosine-eased move of every joint from one posture to another."""
-
-    start: list[float]
-    end: list[float]
-    duration: float
-    t: float = 0.0
-
-    def step(self, dt: float, out: list[float]) -> bool:
-        """Write this cycle's posture into `out`; True once the move is complete."""
-        self.t += dt
-        s = (1.0 if self.t >= self.duration
-             else 0.5 - 0.5 * math.cos(math.pi * self.t / self.duration))
-        for i, (a, b) in enumerate(zip(self.start, self.end)):
-            out[i] = a + (b - a) * s
-        return s >= 1.0
+# The battery cut-off's sequence (Loop._cutoff_step).
+_CUT_NONE, _CUT_STOPPING, _CUT_CROUCHING, _CUT_OFF = range(4)
 
 
 class Loop:
@@ -158,10 +115,10 @@ class Loop:
         self.fall = FallDetector(config.fall)
         self.head = HeadTracker(config.head)
         self.follower = BallFollower(config.ball_follow)
-        self.mode = "starting"
+        self._mode = STARTING               # read as `mode`; changed by _enter only
+        self._mode_code = CODES[STARTING]   # telemetry's mode field
         self.ready = False
-        self.faults = 0
-        self.fault_text: dict[str, str] = {}
+        self._faults = Faults()
         self.torque = True
         self.head_target = list(config.head.home_deg)
         self.stop_requested = threading.Event()
@@ -176,31 +133,27 @@ class Loop:
         self._rest = [POSTURES["crouch"][j.name] for j in body.joints]  # arms: walking angles
         self._posture: list[float] | None = None   # a fixed posture overriding the CPG
         self._move: Move | None = None
-        self._values = blank_values()
+        self._record = RecordWriter(self.ring, self.dt)
         self._events = 0
         self._gait_cpu = 0.0
         self._held: tuple[tuple[str, ...], bool, bool] = ((), False, False)  # ZMP: what it held
         self._holding = False
-        self._cycle_cpu = 0.0
         self._errors_seen: dict[int, int] = {}
         self._stale_seen: list[int] = []     # the silent devices the stale fault names
-        self._after_start = "idle"          # the mode to take once standing
+        self._after_start = IDLE            # the mode to take once standing
         self._arrived = False               # ball following has the ball at the feet
         self._shutdown_deadline: float | None = None   # set by the shutdown's first cycle
-        self._reported: tuple[str, int] | None = None  # (mode, faults) systemd was last told
+        self._reported: tuple[Mode, int] | None = None  # (mode, faults) systemd was last told
         self._observation: Observation | None = None   # this cycle's new vision message
-        self._set_gaze: Callable[[float, float], None] | None = None  # set by attach_camera
-        self._gaze_sent = (math.nan, math.nan)
-        self._vision_silence = 0.0
-        self._vision_heard = False
-        self.vision_frames = 0   # frames vision has reported on (ball or not), for `status`
+        self.camera = CameraWatch(self._faults, self.dt, config.head.max_silence_s,
+                                  self._head_slots)
         self.devices: dict[int, Any] = {}       # start-up's devices (their gain registers)
         self.motions = motions if motions is not None else load_motions().motions
         self._base_gains = tuple(config.servos.gains(j.limb)[0] for j in body.joints)
         self._gains_sent = self._base_gains     # the P gains the servos hold
         self.player = MotionPlayer(self.motions, body.joints, config.max_joint_speed_dps,
                                    config.servos.p_gain, self._base_gains)
-        self._motion_from = "idle"              # the mode a motion returns to
+        self._motion_from = IDLE                # the mode a motion returns to
         self._auto_getups = 0                   # fall.recover auto: get-ups since a command
         self.buttons = Buttons(config.buttons)
         self.menu = ModeMenu(config.buttons.modes)
@@ -209,6 +162,43 @@ class Loop:
         self._cutoff = _CUT_NONE            # where the battery cut-off's sequence is
         self._cutoff_deadline = 0.0         # the walk's ramp-down waited for until then
         self._low_shown = math.nan          # the voltage the low_voltage fault's text shows
+
+    # ---- the state others read ---------------------------------------------------------------
+
+    @property
+    def mode(self) -> Mode:
+        """The behaviour mode (a str: its name)."""
+        return self._mode
+
+    @property
+    def faults(self) -> int:
+        """The active faults' bits (darwind.telemetry.record.FAULT_BITS)."""
+        return self._faults.bits
+
+    @property
+    def fault_text(self) -> Mapping[str, str]:
+        """Each active fault's reason, by name."""
+        return self._faults.text
+
+    @property
+    def vision_frames(self) -> int:
+        """The frames vision has reported on (ball or not)."""
+        return self.camera.frames
+
+    @property
+    def calibration(self) -> Any:
+        """The calibration in force (start-up's, or the last calibration.reload's)."""
+        return self.body.calibration
+
+    @property
+    def moving_to(self) -> list[float] | None:
+        """The posture the move in progress ends in (None: no move)."""
+        return None if self._move is None else self._move.end
+
+    def _enter(self, mode: Mode) -> None:
+        """Every mode change: checked against the transition table (darwind.loop.modes)."""
+        self._mode = change(self._mode, mode)
+        self._mode_code = CODES[mode]
 
     def _contact_from(self, calibration: Any) -> None:
         """Phase regulation's foot-contact levels come from the FSR calibration."""
@@ -228,10 +218,11 @@ class Loop:
             raise CommandError("phase regulation needs the foot boards, and none answered at "
                                "start-up: " + (self.body.feet_note or "feet: off"))
 
-    def apply_calibration(self, calibration: Any) -> None:
+    def apply_calibration(self, calibration: Any) -> CalibrationApplied:
         """A new calibration from the next cycle on: offsets, sensor scales, contact levels."""
         self.body.calibrate(calibration)
         self._contact_from(calibration)
+        return CalibrationApplied()
 
     # ---- postures -----------------------------------------------------------------------------
 
@@ -270,10 +261,31 @@ class Loop:
             if self.battery.cutoff:         # under the cut-off: crouched, then limp again
                 self._cutoff = _CUT_CROUCHING
             if self._move is None:          # limp: already where the safe state wants it
-                self._clear("port_lost")
+                self._faults.clear("port_lost")
             return
-        self.mode = "starting"
+        self._enter(STARTING)
         self.move_to(self.stance(), self.config.startup_move_s)
+
+    def engage(self) -> None:
+        """After `begin`: goal = where each servo is, then torque on (nothing while limp in the
+        safe state), so that no servo jumps when its torque comes on."""
+        if self.torque:
+            goals, _ = self.body.encode(self.targets)
+            self.bus.send(goals)
+            self._torque(True)
+
+    def port_lost(self, why: str) -> None:
+        """The port vanished (`run` raised PortGone): port_lost is up until the robot stands
+        in its posture again after the reconnect."""
+        self._faults.raise_("port_lost", why)
+
+    def reattach(self, bus: Bus, body: BodyIO) -> None:
+        """After a reconnect: the new bus and body (the same joints, brought up again), the
+        walk stopped and reset; `begin` follows."""
+        self.bus, self.body = bus, body
+        self.gait.stop()
+        self.gait.reset()
+        self.feet_changed()
 
     # ---- the cycle ----------------------------------------------------------------------------
 
@@ -296,7 +308,7 @@ class Loop:
                 ticker.wait()
                 self.cycle()
                 cycles += 1
-                if self.stop_requested.is_set() and self._shutdown_step():
+                if self.stop_requested.is_set() and self.shutdown_step():
                     return "stopped"
                 if (max_cycles is not None and cycles >= max_cycles) or (until is not None
                                                                          and until()):
@@ -312,94 +324,91 @@ class Loop:
             gc.enable()
 
     def cycle(self) -> None:
-        """One cycle: read, think, write, publish."""
+        """One cycle: read, think, write, publish. Its steps (supervise, the camera's, behave,
+        the record's write, report) are public so that darwind.bench.atom_profile can time
+        each; nothing else calls them."""
         cpu0 = time.thread_time()
         frame = self.body.decode(self.bus.bulk_read(self.body.request))
         for pending in (self.inbox.drain() if len(self.inbox) else ()):
             try:
-                pending.resolve(pending.command(self))
+                pending.resolve(self.apply(pending.command))
             except Exception as exc:  # a bad command fails alone; the loop goes on
                 pending.fail(exc)
-        self._supervise(frame)
-        self._vision_step()
+        self.supervise(frame)
+        obs = self._observation = self.vision.take()
+        if self.camera.set_gaze is not None:
+            self.camera.step(obs, self.targets)
         self._buttons_step(frame)
-        self._behave(frame)
+        self.behave(frame)
         self._cutoff_step()
         leds = self._leds_step()
-        if self.torque and not (self.mode == "safe" and self.config.safe_state == "torque_off"):
+        if self.torque and not (self._mode is SAFE and self.config.safe_state == "torque_off"):
             goals, held = self.body.encode(self.targets)
             if held:
-                self._fault("servo_error", f"{held} joint targets were not finite; held")
+                self._faults.raise_("servo_error", f"{held} joint targets were not finite; held")
             # the LEDs' WRITE, when they changed, rides in the goals' one write to the port
             self.bus.send(goals if leds is None else goals + leds)
         elif leds is not None:
             self.bus.send(leds)
-        self._publish(frame, cpu0)
-        self._report()
+        gait = self.gait
+        self._record.write(
+            frame, self.ticker, self._mode_code, gait,
+            gait is self.cpg and bool(self.cpg.get("regulation")), self.targets, self.body.ids,
+            self.body.feet, self._faults.bits, self._events, self._engine_code, self._gait_cpu,
+            self.head_target, self.player.codes_now() if self._mode is MOTION else NO_MOTION,
+            self.buttons, self.leds, cpu0)
+        self._events = 0
+        self.report()
         self.notifier.keepalive(time.monotonic())
 
     # ---- supervision --------------------------------------------------------------------------
 
-    def _fault(self, name: str, text: str) -> None:
-        bit = FAULT_BITS[name]
-        if not self.faults & bit or self.fault_text.get(name) != text:
-            log.warning("fault %s: %s", name, text)
-        self.faults |= bit
-        self.fault_text[name] = text
-
-    def _report(self) -> None:
+    def report(self) -> None:
         """STATUS= for `systemctl status` once the mode or the set of faults has changed: every
         mode change and fault, from whichever command, supervision or behaviour caused it."""
-        state = (self.mode, self.faults)
+        state = (self._mode, self._faults.bits)
         if state != self._reported:
             self._reported = state
-            faults = "; ".join(f"{name}: {text}" for name, text in self.fault_text.items())
-            self.notifier.status(f"mode {self.mode}" + (f"; faults: {faults}" if faults else ""))
-
-    def _clear(self, name: str) -> None:
-        bit = FAULT_BITS[name]
-        if self.faults & bit:
-            self.faults &= ~bit
-            log.info("fault %s cleared", name)
-            self.fault_text.pop(name, None)
+            faults = self._faults.describe()
+            self.notifier.status(f"mode {self._mode}" + (f"; faults: {faults}" if faults else ""))
 
     def _stop_walking(self, why: str) -> None:
         if self.gait.walking:
             log.warning("walk stopped: %s", why)
             self.gait.stop()
 
-    def _supervise(self, frame: Any) -> None:
+    def supervise(self, frame: Any) -> None:
         """Faults from this cycle's sensor frame, and the reactions the README promises for them.
         The frame's summaries (oldest age, error bits OR-ed) keep a healthy cycle from looking
         at every device."""
         limit = self.config.stale_cycles
         if frame.oldest > limit:
             stale = [d for d, age in frame.age.items() if age > limit]
-            if stale != self._stale_seen or not self.faults & _STALE_DEVICE:
-                self._fault("stale_device", "no answer for more than "
+            if stale != self._stale_seen or not self._faults.bits & STALE_DEVICE:
+                self._faults.raise_("stale_device", "no answer for more than "
                             f"{limit} cycles from device(s) {', '.join(map(str, sorted(stale)))}")
                 self._stale_seen = stale
             self._stop_walking("a device stopped answering")
-        elif self.faults & _STALE_DEVICE:
-            self._clear("stale_device")
+        elif self._faults.bits & STALE_DEVICE:
+            self._faults.clear("stale_device")
             self._stale_seen = []
         if frame.error_bits & STOP_BITS:
             bad = {d: e for d, e in frame.errors.items() if e & STOP_BITS}
             if bad != self._errors_seen:
                 text = ", ".join(f"{d}: {StatusError(e).describe()}"
                                  for d, e in sorted(bad.items()))
-                self._fault("servo_error", text)
+                self._faults.raise_("servo_error", text)
             self._stop_walking("servo error bits")
             self._errors_seen = bad
         elif self._errors_seen:
-            self._clear("servo_error")
+            self._faults.clear("servo_error")
             self._errors_seen = {}
         imu = frame.cm730
         fresh = imu is not None and frame.age.get(cm730_table.ID, 0) == 0
         if fresh:
             if (self.fall.update(imu.accel_y_g, imu.accel_x_g) != NOT_FALLEN
-                    and self.mode != "safe" and not self.player.getting_up):
-                self._fault("fall", f"fallen {self.fall.state}")
+                    and self._mode is not SAFE and not self.player.getting_up):
+                self._faults.raise_("fall", f"fallen {self.fall.state}")
                 self.enter_safe(f"fall ({self.fall.state})")
                 self._recover()
         self._battery_step(imu.battery_v if fresh else None)
@@ -415,13 +424,13 @@ class Loop:
             shown = round(battery.volts, 1)
             if shown != self._low_shown:        # a new text only when the figure changes
                 self._low_shown = shown
-                self._fault("low_voltage", f"battery at {shown:.1f} V")
-        elif self.faults & _LOW_VOLTAGE:
+                self._faults.raise_("low_voltage", f"battery at {shown:.1f} V")
+        elif self._faults.bits & LOW_VOLTAGE:
             self._low_shown = math.nan
-            self._clear("low_voltage")
+            self._faults.clear("low_voltage")
         if news == TRIPPED:
             c = self.config.battery
-            self._fault("battery_cutoff", f"battery at {battery.volts:.1f} V, under the "
+            self._faults.raise_("battery_cutoff", f"battery at {battery.volts:.1f} V, under the "
                         f"{c.cutoff_v:g} V cut-off for {c.cutoff_hold_s:g} s: the walk finishes "
                         "its step, the robot crouches and its torque goes off; charge the "
                         f"battery or plug in the supply (the cut-off clears at {c.resume_v:g} V)")
@@ -429,7 +438,7 @@ class Loop:
             self._cutoff = _CUT_STOPPING
             self._cutoff_deadline = self._clock() + self.config.shutdown_timeout_s
         elif news == CLEARED:
-            self._clear("battery_cutoff")
+            self._faults.clear("battery_cutoff")
             self._cutoff = _CUT_NONE
             log.warning("battery at %.1f V: the cut-off is over; START or `mode idle` stands "
                         "the robot up", battery.volts)
@@ -439,14 +448,14 @@ class Loop:
         the legs settle), then the crouch, then torque off; a fall or an estop meanwhile is
         taken as it comes and the sequence goes on from there."""
         if self._cutoff == _CUT_STOPPING:
-            if self.mode != "safe" and (self.mode == "starting" or self.gait.stopped
+            if self._mode is not SAFE and (self._mode is STARTING or self.gait.stopped
                                         or self._clock() > self._cutoff_deadline):
                 log.warning("battery cut-off: crouching, then torque off")
                 self._abort_motion("battery cut-off")
-                self.mode = "safe"
+                self._enter(SAFE)
                 self._posture = None
-                self.move_to(self._crouch(), max(self.config.safe_move_s, 1.0))
-            if self.mode == "safe":
+                self.move_to(self.crouch(), max(self.config.safe_move_s, 1.0))
+            if self._mode is SAFE:
                 self._cutoff = _CUT_CROUCHING
         elif self._cutoff == _CUT_CROUCHING and self._move is None:
             if self.torque:
@@ -488,12 +497,11 @@ class Loop:
             if event == START_LONG:
                 self.estop(f"START held {self.config.buttons.long_press_s:g} s")
             elif event == MODE_PRESS:
-                running = self.gait.walking or self.mode not in ("idle", "walk", "safe",
-                                                                "starting")
+                running = self.gait.walking or self._mode not in (IDLE, WALK, SAFE, STARTING)
                 if self.menu.on_mode(running):
-                    log.info("button %s: stopping %s; selected %s", name, self.mode,
+                    log.info("button %s: stopping %s; selected %s", name, self._mode,
                              self.menu.selected)
-                    if self.mode == "motion":   # a motion or get-up stops where it is
+                    if self._mode is MOTION:   # a motion or get-up stops where it is
                         self.stop_motion(brake=True)
                     else:
                         self.set_mode("idle")
@@ -506,7 +514,7 @@ class Loop:
 
     def _start_pressed(self) -> None:
         selected = self.menu.selected
-        action = start_action(selected, self.mode, self.gait.walking)
+        action = start_action(selected, self._mode, self.gait.walking)
         if action == BUSY:
             raise CommandError("the robot is still standing up; press again when it stands")
         if action == STAND_UP:
@@ -520,7 +528,7 @@ class Loop:
             log.info("button start: %s", selected)
             if selected == "walk":
                 self.walk_start()           # refused here, not after a mode change
-                if self.mode != "walk":
+                if self._mode is not WALK:
                     self.set_mode("walk")
             else:
                 self.set_mode(selected)
@@ -531,8 +539,8 @@ class Loop:
         if not self.config.leds.enabled:
             return None
         gait = self.gait
-        eye = eye_state(self.mode, gait.walking or not gait.stopped,
-                        bool(self.faults & _EYE_FAULTS), self.battery.cutoff)
+        eye = eye_state(self._mode, gait.walking or not gait.stopped,
+                        bool(self._faults.bits & EYE_FAULTS), self.battery.cutoff)
         obs = self._observation
         leds = self.leds
         leds.step(self.dt, self.menu.index, eye,
@@ -555,12 +563,12 @@ class Loop:
         self._abort_motion(why)
         self.gait.stop()
         self.gait.reset()
-        self.mode = "safe"
+        self._enter(SAFE)
         self._posture = None
         if self.config.safe_state == "torque_off":
             self._torque(False)
         else:  # in safe_move_s exactly: after a fall the crouch cannot wait for a speed limit
-            self.move_to(self._crouch(), self.config.safe_move_s, limited=False)
+            self.move_to(self.crouch(), self.config.safe_move_s, limited=False)
 
     def safe_now(self) -> None:
         """Last resort when the loop is going down on an exception: one write, no waiting."""
@@ -568,12 +576,13 @@ class Loop:
             if self.config.safe_state == "torque_off":
                 self.bus.send(self.body.torque_frame(False))
             else:
-                goals, _ = self.body.encode(self._crouch())
+                goals, _ = self.body.encode(self.crouch())
                 self.bus.send(goals)
         except Exception as exc:  # the bus may be what failed; nothing more can be done here
             log.error("could not put the robot in its safe state: %s", exc)
 
-    def _crouch(self) -> list[float]:
+    def crouch(self) -> list[float]:
+        """The safe state's crouch (the arms in their walking angles)."""
         return list(self._rest)
 
     def _torque(self, on: bool) -> None:
@@ -583,49 +592,17 @@ class Loop:
     # ---- vision -------------------------------------------------------------------------------
 
     def attach_camera(self, set_gaze: Callable[[float, float], None]) -> None:
-        """A vision process now feeds ``self.vision``: tell it where the head points, watch it.
-
-        ``set_gaze(pan, tilt)`` (VisionProcess.set_gaze: two stores into shared memory, never
-        blocking) gets the head goals written to the servos whenever they change, so a synthetic
-        camera's view follows the head. From now on the camera_lost fault is up while vision
-        reports LOST, or has sent nothing for the head's max_silence_s (VISION_START_S before its
-        first message), and clears with the next frame. Ball following stops by itself on the
-        same evidence (darwind.behaviour.head.BallPresence); every other mode carries on.
-        """
-        self._set_gaze = set_gaze
-        self._gaze_sent = (math.nan, math.nan)
-        self._vision_silence = 0.0
-        self._vision_heard = False
-
-    def _vision_step(self) -> None:
-        """This cycle's observation in; with a camera: the gaze out, camera_lost up or down."""
-        obs = self._observation = self.vision.take()
-        if self._set_gaze is None:
-            return
-        pan_slot, tilt_slot = self._head_slots
-        if pan_slot >= 0:
-            gaze = (self.targets[pan_slot], self.targets[tilt_slot])
-            if gaze != self._gaze_sent:
-                self._set_gaze(*gaze)
-                self._gaze_sent = gaze
-        if obs is None:
-            self._vision_silence += self.dt
-            limit = self.config.head.max_silence_s if self._vision_heard else VISION_START_S
-            # between the LOST reports of a camera being retried, keep the reason they gave
-            if self._vision_silence > limit and not self.faults & FAULT_BITS["camera_lost"]:
-                self._fault("camera_lost", f"no message from vision for more than {limit:g} s")
-        elif obs.status is Status.LOST:
-            self._vision_silence, self._vision_heard = 0.0, True
-            self._fault("camera_lost", obs.reason or "vision reports the camera lost")
-        else:
-            self._vision_silence, self._vision_heard = 0.0, True
-            self.vision_frames += 1
-            if self.faults & FAULT_BITS["camera_lost"]:
-                self._clear("camera_lost")
+        """A vision process now feeds ``self.vision``: ``set_gaze(pan, tilt)``
+        (VisionProcess.set_gaze: two stores into shared memory, never blocking) gets the head
+        goals written to the servos whenever they change, so a synthetic camera's view follows
+        the head; the camera_lost fault watches it from now on (darwind.loop.camera)."""
+        self.camera.attach(set_gaze)
 
     # ---- behaviour ----------------------------------------------------------------------------
 
-    def _behave(self, frame: Any) -> None:
+    def behave(self, frame: Any) -> None:
+        """This cycle's targets: a move, the safe state, a motion, a held posture, or the gait
+        engine's step (with ball following's command first)."""
         dt = self.dt
         self._gait_cpu = 0.0
         targets = self.targets
@@ -634,24 +611,24 @@ class Loop:
             if not done:
                 return
             self._move = None
-            self._clear("port_lost")    # in its posture again after a reconnect
-            if self.mode == "starting":
-                self.mode = self._after_start
-                self._after_start = "idle"
+            self._faults.clear("port_lost")    # in its posture again after a reconnect
+            if self._mode is STARTING:
+                self._enter(self._after_start)
+                self._after_start = IDLE
                 if not self.ready:
                     self.ready = True
                     log.info("standing in the offset posture: ready")
                     if self.on_ready is not None:
                         self.on_ready()
-        if self.mode in ("safe", "starting"):
+        if self._mode in (SAFE, STARTING):
             return
-        if self.mode == "motion":
+        if self._mode is MOTION:
             self._motion_step(frame)
             return
         if self._posture is not None:
             targets[:] = self._posture
             return
-        mode = self.mode
+        mode = self._mode
         if mode == "ball_follow":
             obs = self._observation
             pan, tilt = self.head.step(obs, dt)
@@ -664,7 +641,7 @@ class Loop:
             gait = self.gait
             gait.set_walk(round(cmd.a_compass, 3), round(cmd.a_turn, 3), 0.0)
             # never restart a walk that SIGTERM's shutdown is ramping down
-            if (cmd.walk and not gait.walking and not self.faults & _WALK_BLOCKERS
+            if (cmd.walk and not gait.walking and not self._faults.bits & WALK_BLOCKERS
                     and not self.stop_requested.is_set() and not self.battery.below_cutoff):
                 gait.start()
             elif not cmd.walk and gait.walking:
@@ -706,23 +683,23 @@ class Loop:
             return
         if outcome != DONE:                   # a get-up that cannot be done: stay down, safe
             log.warning("get-up: %s", player.outcome)
-            self.mode = "safe"
+            self._enter(SAFE)
         elif player.ended == GETUP:
             log.info("get-up: %s", player.outcome)
-            self._clear("fall")
+            self._faults.clear("fall")
             self.fall.reset()
             upright = player.lying == UPRIGHT  # never went down: stand up as at start-up
-            self._stand_after("idle", self.config.startup_move_s if upright
+            self._stand_after(IDLE, self.config.startup_move_s if upright
                               else STANCE_AFTER_MOTION_S)
         elif player.hold:
-            self.mode = self._motion_from
+            self._enter(self._motion_from)
             self._posture = list(self.targets)
         else:
             self._stand_after(self._motion_from, STANCE_AFTER_MOTION_S)
 
-    def _stand_after(self, mode: str, min_duration: float) -> None:
+    def _stand_after(self, mode: Mode, min_duration: float) -> None:
         """The rate-limited move to the offset posture after a motion, then `mode`."""
-        self.mode = "starting"
+        self._enter(STARTING)
         self._after_start = mode
         self.head_target = list(self.config.head.home_deg)
         self.move_to(self.stance(), min_duration)
@@ -743,13 +720,13 @@ class Loop:
     def _begin_getup(self) -> None:
         """From the safe state: torque on where the servos are, then the get-up (the crouch
         move, if still running, finishes first)."""
-        self._clear("estop")
+        self._faults.clear("estop")
         if not self.torque:
             self.targets[:] = self.body.frame.measured
             self._torque(True)
         self._posture = None
         self.player.get_up()
-        self.mode = "motion"
+        self._enter(MOTION)
 
     def _recover(self) -> None:
         """fall.recover auto, just after a fall: begin a get-up (at most AUTO_GETUPS in a row
@@ -779,14 +756,15 @@ class Loop:
         else:
             log.info("ZMP walker: no target, leg or step held any more")
 
-    def _shutdown_step(self) -> bool:
-        """SIGTERM: ramp the walk down, then crouch; True once the robot is safe."""
-        if self.mode == "safe" and self._move is None:
+    def shutdown_step(self) -> bool:
+        """SIGTERM: ramp the walk down, then crouch; True once the robot is safe. `run` calls it
+        after each cycle once a stop is requested (as does whoever runs cycles by hand)."""
+        if self._mode is SAFE and self._move is None:
             if self.config.safe_state == "torque_off" and self.torque:
                 self._torque(False)
             self._leds_off()
             return True
-        if self.mode == "safe":
+        if self._mode is SAFE:
             return False
         if self._shutdown_deadline is None:   # the first cycle of the shutdown
             # from now, whether or not the walk was still on: a walk already ramping down (a
@@ -794,153 +772,85 @@ class Loop:
             self._shutdown_deadline = self._clock() + self.config.shutdown_timeout_s
         if self.gait.walking:
             self.gait.stop()
-        if (self.mode == "starting" or self.gait.stopped
+        if (self._mode is STARTING or self.gait.stopped
                 or self._clock() > self._shutdown_deadline):
             self._abort_motion("the daemon is stopping")
-            self.mode = "safe"
+            self._enter(SAFE)
             self._posture = None
-            self.move_to(self._crouch(), max(self.config.safe_move_s, 1.0))
+            self.move_to(self.crouch(), max(self.config.safe_move_s, 1.0))
         return False
-
-    # ---- telemetry ----------------------------------------------------------------------------
-
-    def _publish(self, frame: Any, cpu0: float) -> None:
-        """This cycle's telemetry record, written in place into the reused value list (slot
-        indices precomputed below), then packed into the ring."""
-        v = self._values
-        ticker = self.ticker
-        if ticker is not None:   # None only for cycles run outside `run` (tests): those stay 0
-            v[_T] = ticker.deadline - ticker.start
-            v[_CYCLE] = ticker.cycle
-            v[_LATENESS] = ticker.lateness * 1e6
-            v[_OVERRUNS] = ticker.overruns
-        gait = self.gait
-        v[_MODE] = MODE_CODE[self.mode]
-        v[_WALKING] = 1 if gait.walking or not gait.stopped else 0
-        v[_PHASE] = gait.phases
-        ids = self.body.ids
-        v[_TARGET] = _pad20(self.targets, ids)
-        v[_MEASURED] = _pad20(frame.measured, ids)
-        v[_STALE] = frame.stale_mask
-        for k, foot in enumerate(frame.feet):   # zeros and NaN before a foot's first reading
-            cells, cop = _FSR + 4 * k, _COP + 2 * k
-            if foot is None:
-                v[cells:cells + 4] = _NO_CELLS
-                v[_LOAD + k] = 0.0
-                v[cop] = v[cop + 1] = math.nan
-            else:
-                v[cells:cells + 4] = foot.cells_n
-                v[_LOAD + k] = foot.total_n
-                x, y = foot.cop_x_mm, foot.cop_y_mm
-                v[cop] = math.nan if x is None else x
-                v[cop + 1] = math.nan if y is None else y
-        imu = frame.cm730
-        if imu is not None:
-            v[_GYRO_X] = imu.gyro_x_dps
-            v[_GYRO_X + 1] = imu.gyro_y_dps
-            v[_GYRO_X + 2] = imu.gyro_z_dps
-            v[_ACCEL_X] = imu.accel_x_g
-            v[_ACCEL_X + 1] = imu.accel_y_g
-            v[_ACCEL_X + 2] = imu.accel_z_g
-            v[_VOLTAGE] = imu.battery_v
-        v[_EVENTS] = self._events
-        v[_FEET] = self.body.feet | (2 if gait is self.cpg and self.cpg.get("regulation") else 0)
-        v[_FAULTS] = self.faults
-        v[_COMPASS], v[_TURN], v[_LATERAL] = gait.walk_command()
-        v[_ENGINE] = self._engine_code
-        v[_GAIT_CPU] = self._gait_cpu * 1e6
-        v[_HEAD] = self.head_target
-        if self.mode == "motion":
-            v[_MOTION], v[_MOTION_POSE] = self.player.codes_now()
-        else:
-            v[_MOTION] = v[_MOTION_POSE] = 0
-        buttons, leds = self.buttons, self.leds
-        v[_BUTTONS] = buttons.held
-        v[_BUTTON_EVENT] = buttons.last
-        v[_BUTTON_EVENTS] = buttons.count
-        v[_LEDS] = leds.panel
-        v[_LEDS + 1] = leds.head
-        v[_LEDS + 2] = leds.eye
-        self._events = 0
-        v[_CPU] = (time.thread_time() - cpu0) * 1e6
-        if ticker is not None:   # what is left of the period once the cycle's work is done
-            v[_MARGIN] = (ticker.deadline + self.dt - time.monotonic()) * 1e6
-        self.ring.push(v)
 
     # ---- commands (run on the loop's thread through the inbox) --------------------------------
 
-    def status(self) -> dict[str, Any]:
+    def apply(self, command: Any) -> Any:
+        """Carry out one command (darwind.loop.commands) and answer its outcome; CommandError
+        if it cannot be done now, TypeError for what is not a command."""
+        run = _APPLY.get(type(command))
+        if run is None:
+            raise TypeError(f"the loop takes the commands of darwind.loop.commands, not "
+                            f"{type(command).__name__}")
+        return run(self, command)
+
+    def status(self) -> Snapshot:
         """The state a person or a script asks for with `status`."""
         t = self.ticker
-        return {
-            "mode": self.mode,
-            "ready": self.ready,
-            "walking": self.gait.walking,
-            "stopped": self.gait.stopped,
-            "engine": self.gait.name,
-            "preset": self.preset,
-            "torque": self.torque,
-            "phases": list(self.gait.phases),
-            "command": self.walk_params(),
-            "held": _held_text(*self._held) if self.gait is self.zmp else [],
-            "head": list(self.head_target),
-            "feet_n": [round(self.body.frame.load(0), 2), round(self.body.frame.load(1), 2)],
-            "feet": {"read": self.body.feet, "regulation": self.gait is self.cpg
-                     and bool(self.cpg.get("regulation")), "note": self.body.feet_note},
-            "faults": dict(self.fault_text),
-            "motion": {**self.player.status(), "recover": self.config.recover},
-            "battery": {"volts": None if self.battery.volts is None
-                        else round(self.battery.volts, 2),
-                        "low": self.battery.low, "cutoff": self.battery.cutoff},
-            "buttons": {"enabled": self.config.buttons.enabled, "selected": self.menu.selected,
-                        "modes": list(self.menu.modes), "held": self.buttons.held,
-                        "last": BUTTON_EVENTS[self.buttons.last], "events": self.buttons.count},
-            "leds": {"enabled": self.config.leds.enabled, **self.leds.state()},
-            "cycles": t.cycle if t else 0,
-            "overruns": t.overruns if t else 0,
-            "skipped": t.skipped if t else 0,
-            "lateness_ms": round(t.lateness * 1e3, 3) if t else 0.0,
-            "vision_frames": self.vision_frames,
-            "bus": {"tx_bytes": self.bus.totals.tx_bytes, "rx_bytes": self.bus.totals.rx_bytes,
-                    "port_errors": self.bus.totals.port_errors,
-                    "demotions": self.bus.totals.demotions,
-                    "timeouts": sum(d.timeouts for d in self.bus.stats.values()),
-                    "corrupt": sum(d.corrupt for d in self.bus.stats.values())},
-        }
+        gait, battery, buttons, totals = self.gait, self.battery, self.buttons, self.bus.totals
+        return Snapshot(
+            mode=self._mode, ready=self.ready, walking=gait.walking, stopped=gait.stopped,
+            engine=gait.name, preset=self.preset, torque=self.torque,
+            phases=tuple(gait.phases), command=self.walk_params(),
+            held=_held_text(*self._held) if gait is self.zmp else [],
+            head=(self.head_target[0], self.head_target[1]),
+            feet_n=(self.body.frame.load(0), self.body.frame.load(1)),
+            feet_read=self.body.feet,
+            regulation=gait is self.cpg and bool(self.cpg.get("regulation")),
+            feet_note=self.body.feet_note, faults=dict(self._faults.text),
+            motion=self.player.status(), recover=self.config.recover,
+            battery_volts=battery.volts, battery_low=battery.low, battery_cutoff=battery.cutoff,
+            buttons_enabled=self.config.buttons.enabled, selected=self.menu.selected,
+            menu=tuple(self.menu.modes), buttons_held=buttons.held, button_last=buttons.last,
+            button_events=buttons.count, leds_enabled=self.config.leds.enabled,
+            leds=self.leds.state(),
+            cycles=t.cycle if t else 0, overruns=t.overruns if t else 0,
+            skipped=t.skipped if t else 0, lateness_s=t.lateness if t else 0.0,
+            vision_frames=self.camera.frames,
+            bus={"tx_bytes": totals.tx_bytes, "rx_bytes": totals.rx_bytes,
+                 "port_errors": totals.port_errors, "demotions": totals.demotions,
+                 "timeouts": sum(d.timeouts for d in self.bus.stats.values()),
+                 "corrupt": sum(d.corrupt for d in self.bus.stats.values())})
 
-    def walk_start(self) -> dict[str, Any]:
+    def walk_start(self) -> Walking:
         """Start walking in walk/head_manual mode (idle switches to walk)."""
         self._no_walk_on_a_spent_battery()
-        if self.mode in ("safe", "starting", "motion"):
-            raise CommandError(f"cannot walk in mode {self.mode!r}: "
+        if self._mode in (SAFE, STARTING, MOTION):
+            raise CommandError(f"cannot walk in mode {self._mode.value!r}: "
                                + ("wait until the robot stands (status: ready)" if
-                                  self.mode == "starting" else
+                                  self._mode is STARTING else
                                   "motion.stop first, or wait until it ends" if
-                                  self.mode == "motion" else "set mode idle first to stand up"))
-        blocking = self.faults & _WALK_BLOCKERS
+                                  self._mode is MOTION else "set mode idle first to stand up"))
+        blocking = self._faults.bits & WALK_BLOCKERS
         if blocking:
-            raise CommandError("cannot walk while faults are active: "
-                               + "; ".join(f"{k}: {v}" for k, v in self.fault_text.items()))
-        if self.mode == "idle":
-            self.mode = "walk"
+            raise CommandError("cannot walk while faults are active: " + self._faults.describe())
+        if self._mode is IDLE:
+            self._enter(WALK)
         if self._posture is not None:    # a held posture: back to the stance before stepping
             self._posture = None
             self.move_to(self.stance(), 1.0)
         self._auto_getups = 0
         self.gait.start()
-        return {"walking": True, "mode": self.mode}
+        return Walking(True, self._mode)
 
-    def walk_stop(self) -> dict[str, Any]:
+    def walk_stop(self) -> Walking:
         """Stop walking: the CPG's amplitudes ramp down, the ZMP walker closes its feet; the legs
         settle in the engine's standing posture."""
         self.gait.stop()
-        return {"walking": False}
+        return Walking(False)
 
     def walk_params(self) -> dict[str, Any]:
         """The walk command in force, by walk.set's names (darwind.gait.walk_params)."""
         return walk_params(self.gait)
 
-    def walk_set(self, values: Mapping[str, Any]) -> dict[str, Any]:
+    def walk_set(self, values: Mapping[str, Any]) -> WalkSettings:
         """Set walk parameters of the engine in use by name and the walk command both engines
         take (darwind.gait.set_walk_params: each checked by the engine's own specs, a name of
         the other engine refused naming it, nothing set if anything is refused); the CPG takes
@@ -951,10 +861,10 @@ class Loop:
         if gait is self.cpg:
             self._no_regulation_without_feet(values)
         if set_walk_params(gait, values, self.engines.values()) and (
-                self.mode not in ("safe", "starting") and self._posture is None):
+                self._mode not in (SAFE, STARTING) and self._posture is None):
             self.move_to(self.stance(), ENGINE_MOVE_S)
-        return self.walk_params() | {name: gait.get(name) for name in values
-                                     if name not in WALK_COMMAND}
+        return WalkSettings(self.walk_params(), {name: gait.get(name) for name in values
+                                                 if name not in WALK_COMMAND})
 
     def require_cpg(self, what: str) -> None:
         """Refuse a command that only the CPG follows while the ZMP walker is in use."""
@@ -963,7 +873,7 @@ class Loop:
                                f"{ENGINE_TITLES[self.gait.name]} (switch with `darwinctl gait "
                                f"cpg` while standing)")
 
-    def set_engine(self, name: str) -> dict[str, Any]:
+    def set_engine(self, name: str) -> EngineSet:
         """Walk with the named gait engine from now on ("cpg" or "zmp", darwind.gait): only while
         standing still, the present engine stopped. Standing, the robot moves to the new
         engine's standing posture in ENGINE_MOVE_S (or more, at max_joint_speed_dps); in the
@@ -972,13 +882,13 @@ class Loop:
             raise CommandError(f"unknown gait engine {name!r}; engines: {', '.join(ENGINES)}")
         gait = self.gait
         if name == gait.name:
-            return {"engine": name, "command": self.walk_params()}
+            return EngineSet(name, self.walk_params())
         if gait.walking or not gait.stopped:
             raise CommandError(f"cannot switch gait engines while walking: the "
                                f"{ENGINE_TITLES[gait.name]} is "
                                f"{'walking' if gait.walking else 'still coming to a stop'}; "
                                f"walk.stop, wait until status says stopped, then switch")
-        if self.mode == "starting":
+        if self._mode is STARTING:
             raise CommandError("the robot is still standing up; switch engines when status "
                                "says ready")
         new = self.engines[name]
@@ -986,12 +896,12 @@ class Loop:
         self.gait = new
         self._engine_code = ENGINES.index(name)
         self._held, self._holding = ((), False, False), False
-        if self.mode != "safe" and self._posture is None:
+        if self._mode is not SAFE and self._posture is None:
             self.move_to(self.stance(), ENGINE_MOVE_S)
         log.info("gait engine: %s", ENGINE_TITLES[name])
-        return {"engine": name, "command": self.walk_params()}
+        return EngineSet(name, self.walk_params())
 
-    def gait_preset(self, name: str, values: Mapping[str, Any]) -> dict[str, Any]:
+    def gait_preset(self, name: str, values: Mapping[str, Any]) -> PresetApplied:
         """Apply one of the paper's parameter tables, already read (``load_preset``: YAML, which
         is no work for the loop's thread); amplitudes ramp, targets stay continuous. The foot
         contact levels stay the calibration's: they are the robot's, not the gait's. The tables
@@ -1002,136 +912,151 @@ class Loop:
         self._contact_from(self.body.calibration)
         self.feet_changed()
         self.preset = name
-        return {"preset": name}
+        return PresetApplied(name, self.walk_params())
 
-    def set_mode(self, mode: str) -> dict[str, Any]:
+    def set_regulation(self, switches: Mapping[str, bool],
+                       params: Mapping[str, Any]) -> RegulationSet:
+        """Phase regulation: switch mechanisms (``reg_MECHANISM``: on or off) and set its
+        parameters. The master switch follows the mechanisms: on while any of them is, so that
+        switching everything off and then one mechanism on leaves exactly that one on. Answers
+        each mechanism's state now and the parameters set."""
+        self.require_cpg("phase regulation")
+        cpg = self.cpg
+        on = {m: switches.get(f"reg_{m}", bool(cpg.get(f"reg_{m}"))) for m in MECHANISMS}
+        self.walk_set({**params, **switches, "regulation": any(on.values())})
+        regulating = bool(cpg.get("regulation"))
+        return RegulationSet({m: regulating and bool(cpg.get(f"reg_{m}")) for m in MECHANISMS},
+                             {n: cpg.get(n) for n in params})
+
+    def set_mode(self, name: str) -> ModeSet:
         """Switch behaviour mode; leaving the safe state stands the robot up again slowly."""
-        if mode not in USER_MODES:
-            raise CommandError(f"unknown mode {mode!r}; modes: {', '.join(USER_MODES)}")
-        if self.mode == "safe":
+        if name not in USER_MODES:
+            raise CommandError(f"unknown mode {name!r}; modes: {', '.join(USER_MODES)}")
+        mode = Mode(name)
+        if self._mode is SAFE:
             self._auto_getups = 0
             if self.battery.cutoff:
                 self._no_walk_on_a_spent_battery()
-            if self.faults & FAULT_BITS["fall"]:
-                self._clear("fall")
+            if self._faults.bits & FALL:
+                self._faults.clear("fall")
                 self.fall.reset()
-            self._clear("estop")
+            self._faults.clear("estop")
             if not self.torque:
                 self.targets[:] = self.body.frame.measured
                 self._torque(True)
             self.gait.reset()
-            self.mode = "starting"
+            self._enter(STARTING)
             self._posture = None
             self.move_to(self.stance(), self.config.startup_move_s)
             self._after_start = mode
-            return {"mode": "starting", "then": mode}
-        if self.mode == "starting":
+            return ModeSet(STARTING, mode)
+        if self._mode is STARTING:
             raise CommandError("the robot is still standing up; try again when status says ready")
-        if self.mode == "motion":
+        if self._mode is MOTION:
             raise CommandError(f"{self._playing()} is under way: motion.stop first, or wait "
                                "until it ends")
         self._auto_getups = 0
-        if mode == "idle":
+        if mode is IDLE:
             self.gait.stop()
-        if mode == "ball_follow":
+        if mode is BALL_FOLLOW:
             self.head = HeadTracker(self.config.head, pan_deg=self.head_target[0],
                                     tilt_deg=self.head_target[1])
             self.follower = BallFollower(self.config.ball_follow)
             self._arrived = False
-        if self.mode == "ball_follow" and mode != "ball_follow":
+        if self._mode is BALL_FOLLOW and mode is not BALL_FOLLOW:
             compass, _, lateral = self.gait.walk_command()
             self.gait.set_walk(compass, 0.0, lateral)
-        self.mode = mode
-        return {"mode": mode}
+        self._enter(mode)
+        return ModeSet(mode)
 
-    def set_head(self, pan: float | None, tilt: float | None) -> dict[str, Any]:
+    def set_head(self, pan: float | None, tilt: float | None) -> HeadSet:
         """Head target (deg, clamped to the head limits); not while ball following drives it."""
-        if self.mode == "ball_follow":
+        if self._mode is BALL_FOLLOW:
             raise CommandError("ball following drives the head; set mode head_manual or walk first")
         lim = self.config.head
         if pan is not None:
             self.head_target[0] = clamp(pan, *lim.pan_limits_deg)
         if tilt is not None:
             self.head_target[1] = clamp(tilt, *lim.tilt_limits_deg)
-        return {"pan": self.head_target[0], "tilt": self.head_target[1]}
+        return HeadSet(self.head_target[0], self.head_target[1])
 
-    def set_torque(self, on: bool) -> dict[str, Any]:
+    def set_torque(self, on: bool) -> TorqueSet:
         """Torque on (the robot holds where it is; mode.set stands it up from the safe state) or
         off (limp in the safe state: it will fall). Answers the torque and the mode either way."""
         if on == self.torque:
-            return {"torque": on, "mode": self.mode}
+            return TorqueSet(on, self._mode)
         if not on:
             self._abort_motion("torque off")
             self.gait.stop()
             self.gait.reset()
             self._torque(False)
-            self.mode = "safe"
+            self._enter(SAFE)
             self._move = None
-            return {"torque": False, "mode": "safe"}
+            return TorqueSet(False, SAFE)
         if self.battery.cutoff:
             self._no_walk_on_a_spent_battery()
         self.targets[:] = self.body.frame.measured
         self._torque(True)
-        return {"torque": True, "mode": self.mode}
+        return TorqueSet(True, self._mode)
 
-    def set_posture(self, name: str) -> dict[str, Any]:
+    def set_posture(self, name: str) -> PostureSet:
         """Hold a named posture (walking stops), or "stance" to go back to the gait engine's."""
-        if self.mode in ("safe", "starting", "motion"):
-            raise CommandError(f"not in mode {self.mode!r}"
-                               + (": motion.stop first" if self.mode == "motion" else ""))
+        if self._mode in (SAFE, STARTING, MOTION):
+            raise CommandError(f"not in mode {self._mode.value!r}"
+                               + (": motion.stop first" if self._mode is MOTION else ""))
         self.gait.stop()
         if name == "stance":
             self._posture = None
             self.move_to(self.stance(), 1.5)
-            return {"posture": "stance"}
+            return PostureSet("stance")
         if name not in POSTURES:
             raise CommandError(f"unknown posture {name!r}; known: stance, {', '.join(POSTURES)}")
         pose = [POSTURES[name][j.name] for j in self.body.joints]
         self.move_to(pose, 1.5)
         self._posture = pose
-        return {"posture": name}
+        return PostureSet(name)
 
-    def estop(self, why: str = "emergency stop requested") -> dict[str, Any]:
+    def estop(self, why: str = "emergency stop requested") -> SafeNow:
         """Emergency stop: the safe state at once."""
-        self._fault("estop", why)
+        self._faults.raise_("estop", why)
         self.enter_safe(f"estop: {why}")
-        return {"mode": "safe", "safe_state": self.config.safe_state}
+        return SafeNow(self.config.safe_state)
 
     def _playing(self) -> str:
         return "the get-up" if self.player.getting_up else f"motion {self.player.playing!r}"
 
-    def play_motion(self, name: str, hold: bool = False) -> dict[str, Any]:
+    def play_motion(self, name: str, hold: bool = False) -> MotionStarted:
         """Play a motion from where the joints are (the first move rate-limited); afterwards
         the robot moves to its offset posture, or with `hold` keeps the motion's last pose.
         Refused while walking: the walk must have stopped (status: stopped)."""
         if self.stop_requested.is_set():
             raise CommandError("the daemon is stopping")
         self._no_walk_on_a_spent_battery()
-        if self.mode in ("safe", "starting", "motion", "ball_follow"):
-            raise CommandError(f"cannot play a motion in mode {self.mode!r}: " + {
+        if self._mode in (SAFE, STARTING, MOTION, BALL_FOLLOW):
+            raise CommandError(f"cannot play a motion in mode {self._mode.value!r}: " + {
                 "safe": "mode.set idle first to stand up (getup after a fall)",
                 "starting": "wait until the robot stands (status: ready)",
                 "motion": f"{self._playing()} is under way: motion.stop first",
-                "ball_follow": "ball following drives the walk; mode.set idle first"}[self.mode])
+                "ball_follow": "ball following drives the walk; mode.set idle first"}[self._mode])
         if self.gait.walking or not self.gait.stopped:
             raise CommandError("cannot play a motion while walking: walk.stop first, then play "
                                "it once the walk has ramped down (status: stopped)")
-        blocking = self.faults & _WALK_BLOCKERS
+        blocking = self._faults.bits & WALK_BLOCKERS
         if blocking:
             raise CommandError("cannot play a motion while faults are active: "
-                               + "; ".join(f"{k}: {v}" for k, v in self.fault_text.items()))
+                               + self._faults.describe())
         if name not in self.motions:
             raise CommandError(f"no motion {name!r}; known: "
                                + (", ".join(sorted(self.motions)) or "none"))
-        self._motion_from = self.mode
+        self._motion_from = self._mode
         self._move = None
         self._posture = None
         self._auto_getups = 0
         self.player.play(name, self.targets, hold)
-        self.mode = "motion"
-        return {"motion": name, "mode": "motion", "hold": hold}
+        self._enter(MOTION)
+        return MotionStarted(name, hold)
 
-    def stop_motion(self, brake: bool = False) -> dict[str, Any]:
+    def stop_motion(self, brake: bool = False) -> MotionStopping | MotionStopped:
         """Stop the motion: it takes its exit links and ends after the current pass (a get-up
         plays on), or with `brake` at once, holding where the joints are (a get-up: lying in
         the safe state)."""
@@ -1142,17 +1067,17 @@ class Loop:
         what = player.playing
         if not brake and player.phase != SETTLING:
             player.stop()
-            return {"stopping": what, "brake": False}
+            return MotionStopping(what)
         getting_up = player.getting_up
         self._abort_motion("motion.stop")
         if getting_up:
-            self.mode = "safe"
+            self._enter(SAFE)
         else:
-            self.mode = self._motion_from
+            self._enter(self._motion_from)
             self._posture = list(self.targets)
-        return {"stopped": what, "brake": True, "mode": self.mode}
+        return MotionStopped(what, self._mode)
 
-    def getup(self) -> dict[str, Any]:
+    def getup(self) -> GettingUp:
         """After a fall (the safe state): get up with the motion the accelerometer asks for,
         once the robot lies still; then stand in the offset posture, mode idle."""
         if self.config.recover == "off":
@@ -1163,39 +1088,16 @@ class Loop:
         self._no_walk_on_a_spent_battery()
         if self.player.getting_up:
             raise CommandError("already getting up")
-        if self.mode != "safe":
-            raise CommandError(f"the robot is not down (mode {self.mode!r}): getup is for "
+        if self._mode is not SAFE:
+            raise CommandError(f"the robot is not down (mode {self._mode.value!r}): getup is for "
                                "after a fall, in the safe state")
-        blocking = self.faults & (_STALE_DEVICE | FAULT_BITS["servo_error"])
+        blocking = self._faults.bits & GETUP_BLOCKERS
         if blocking:
             raise CommandError("cannot get up while faults are active: "
-                               + "; ".join(f"{k}: {v}" for k, v in self.fault_text.items()))
+                               + self._faults.describe())
         self._auto_getups = 0
         self._begin_getup()
-        return {"mode": "motion", "getup": SETTLING}
-
-
-# Where _publish writes each value in the flat record (darwind.telemetry.record.SLOTS).
-(_T, _CYCLE, _MODE, _WALKING, _STALE, _FSR, _LOAD, _COP, _GYRO_X, _ACCEL_X, _VOLTAGE, _EVENTS,
- _FAULTS, _LATENESS, _OVERRUNS, _CPU, _COMPASS, _TURN) = (SLOTS[name].start for name in (
-    "t", "cycle", "mode", "walking", "stale", "fsr", "load", "cop", "gyro", "accel", "voltage",
-    "events", "faults", "lateness_us", "overruns", "cpu_us", "compass", "turn"))
-_FEET, _MARGIN = SLOTS["feet"].start, SLOTS["margin_us"].start
-_MOTION, _MOTION_POSE = SLOTS["motion"].start, SLOTS["motion_pose"].start
-_BUTTONS, _BUTTON_EVENT, _BUTTON_EVENTS, _LEDS = (SLOTS[name].start for name in (
-    "buttons", "button_event", "button_events", "leds"))
-_ENGINE, _LATERAL, _GAIT_CPU = (SLOTS[name].start for name in ("engine", "lateral", "gait_us"))
-_PHASE, _TARGET, _MEASURED, _HEAD = (SLOTS[name] for name in ("phase", "target", "measured",
-                                                              "head"))
-_NO_CELLS = (0.0, 0.0, 0.0, 0.0)
-_STALE_DEVICE, _LOW_VOLTAGE = FAULT_BITS["stale_device"], FAULT_BITS["low_voltage"]
-
-_WALK_BLOCKERS = FAULT_BITS["fall"] | FAULT_BITS["stale_device"] | FAULT_BITS["servo_error"] \
-    | FAULT_BITS["estop"] | FAULT_BITS["battery_cutoff"]
-# What the eyes show as a fault: all but those with a state of their own (safe, cut-off).
-_EYE_FAULTS = sum(FAULT_BITS.values()) & ~(FAULT_BITS["estop"] | FAULT_BITS["battery_cutoff"])
-# The battery cut-off's sequence (Loop._cutoff_step).
-_CUT_NONE, _CUT_STOPPING, _CUT_CROUCHING, _CUT_OFF = range(4)
+        return GettingUp(SETTLING)
 
 
 def _next_ticker(last: Ticker | None, period: float, clock: Callable[[], float],
@@ -1225,11 +1127,22 @@ def _held_text(clamped: tuple[str, ...], unreachable: bool, step_held: bool) -> 
     return out
 
 
-def _pad20(values: list[float], ids: tuple[int, ...]) -> list[float]:
-    if len(ids) == 20:
-        return values
-    out = [math.nan] * 20
-    for v, i in zip(values, ids):
-        out[i - 1] = v
-    return out
-
+# Each command's way into the loop (Loop.apply).
+_APPLY: dict[type, Callable[[Loop, Any], Any]] = {
+    GetStatus: lambda loop, c: loop.status(),
+    WalkStart: lambda loop, c: loop.walk_start(),
+    WalkStop: lambda loop, c: loop.walk_stop(),
+    WalkSet: lambda loop, c: loop.walk_set(c.values),
+    GaitPreset: lambda loop, c: loop.gait_preset(c.name, c.values),
+    SetEngine: lambda loop, c: loop.set_engine(c.name),
+    SetRegulation: lambda loop, c: loop.set_regulation(c.switches, c.params),
+    SetMode: lambda loop, c: loop.set_mode(c.mode),
+    SetHead: lambda loop, c: loop.set_head(c.pan, c.tilt),
+    SetTorque: lambda loop, c: loop.set_torque(c.on),
+    SetPosture: lambda loop, c: loop.set_posture(c.name),
+    ApplyCalibration: lambda loop, c: loop.apply_calibration(c.calibration),
+    Estop: lambda loop, c: loop.estop(c.why),
+    PlayMotion: lambda loop, c: loop.play_motion(c.name, c.hold),
+    StopMotion: lambda loop, c: loop.stop_motion(c.brake),
+    GetUp: lambda loop, c: loop.getup(),
+}
