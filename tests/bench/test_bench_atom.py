@@ -205,3 +205,17 @@ def test_a_ten_minute_walk_on_the_atom_machine_meets_the_goal(tmp_path):
     assert figures["loop_overruns"]["value"] == 0
     assert figures["loop_overruns"]["soak"] and figures["loop_overruns"]["seconds"] == 600
     assert figures["daemon_exit_code"]["value"] == 0
+
+
+def test_every_part_the_profile_times_is_a_method_the_loop_calls_by_that_name():
+    import importlib
+    import inspect
+
+    from darwind.bench.atom_profile import PARTS
+    from darwind.loop.core import Loop
+    cycle = inspect.getsource(Loop.cycle)
+    for name, module, cls, method in PARTS:
+        owner = getattr(importlib.import_module(module), cls)
+        assert callable(getattr(owner, method, None)), f"{name}: {module}.{cls}.{method} is gone"
+        if module.startswith("darwind.loop") and name != "cycle":
+            assert f".{method}(" in cycle, f"{name}: Loop.cycle no longer calls {method}"
