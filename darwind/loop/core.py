@@ -1,9 +1,10 @@
 """The Loop: the one owner of the real-time loop's state, and the cycle that changes it.
 
 Its small parts live beside it in this package: the modes and their transition table
-(darwind.loop.modes), the faults (faults), camera liveness (camera), the telemetry record
-(record), the commands and their outcomes (commands), the configuration (config) and a timed
-move (moves). The Loop is the imperative shell around them and the pure parts of darwind.
+(darwind.loop.modes), the faults (faults), camera liveness (camera), the battery cut-off's
+sequence (cutoff), the telemetry record (record), the commands and their outcomes (commands),
+the configuration (config) and a timed move (moves). The Loop is the imperative shell around
+them and the pure parts of darwind.
 
 Why this file is longer than the house's ~500 lines: it is one class, whose state (mode,
 targets, the move or posture in force, the motion, the cut-off's sequence) every step of the
@@ -21,7 +22,6 @@ import time
 from typing import Any, Callable, Mapping
 
 from darwind.behaviour.ball_follow import BallFollower
-from darwind.behaviour.battery import CLEARED, TRIPPED, BatteryMonitor
 from darwind.behaviour.buttons import (BEGIN, BUSY, EVENTS as BUTTON_EVENTS, MODE as MODE_PRESS,
                                        STAND_UP, START_LONG, STOP, Buttons, ModeMenu,
                                        start_action)
@@ -44,8 +44,9 @@ from darwind.loop.commands import (ApplyCalibration, CalibrationApplied, Command
                                    TorqueSet, Walking, WalkSet, WalkSettings, WalkStart,
                                    WalkStop)
 from darwind.loop.config import AUTO_GETUPS, ENGINE_MOVE_S, STANCE_AFTER_MOTION_S, LoopConfig
-from darwind.loop.faults import (EYE_FAULTS, FALL, GETUP_BLOCKERS, LOW_VOLTAGE,
-                                 STALE_DEVICE, WALK_BLOCKERS, Faults)
+from darwind.loop.cutoff import CROUCH, TORQUE_OFF, CutOff
+from darwind.loop.faults import (EYE_FAULTS, FALL, GETUP_BLOCKERS, STALE_DEVICE, WALK_BLOCKERS,
+                                 Faults)
 from darwind.loop.modes import (BALL_FOLLOW, CODES, IDLE, MOTION, SAFE, STARTING, USER_MODES,
                                 WALK, Mode, change)
 from darwind.loop.moves import Move
@@ -74,8 +75,6 @@ log = logging.getLogger("darwind.loop")   # the name the loop's log lines have a
 # A plain int: `int & IntFlag` goes through enum's Python-level operators (µs per servo).
 STOP_BITS = int(StatusError.OVERLOAD | StatusError.OVERHEATING | StatusError.INPUT_VOLTAGE
                 | StatusError.ANGLE_LIMIT)
-# The battery cut-off's sequence (Loop._cutoff_step).
-_CUT_NONE, _CUT_STOPPING, _CUT_CROUCHING, _CUT_OFF = range(4)
 
 
 class Loop:
@@ -158,10 +157,9 @@ class Loop:
         self.buttons = Buttons(config.buttons)
         self.menu = ModeMenu(config.buttons.modes)
         self.leds = Leds(config.leds)
-        self.battery = BatteryMonitor(config.battery)
-        self._cutoff = _CUT_NONE            # where the battery cut-off's sequence is
-        self._cutoff_deadline = 0.0         # the walk's ramp-down waited for until then
-        self._low_shown = math.nan          # the voltage the low_voltage fault's text shows
+        self._cutoff = CutOff(config.battery, self._faults, self.dt, config.shutdown_timeout_s,
+                              clock)
+        self.battery = self._cutoff.battery
 
     # ---- the state others read ---------------------------------------------------------------
 
@@ -258,8 +256,7 @@ class Loop:
         self.leds.forget()                  # a board that lost its power lost its LEDs
         if stay_safe:
             self.enter_safe("the port came back while in the safe state")
-            if self.battery.cutoff:         # under the cut-off: crouched, then limp again
-                self._cutoff = _CUT_CROUCHING
+            self._cutoff.crouch_again()     # under the cut-off: crouched, then limp again
             if self._move is None:          # limp: already where the safe state wants it
                 self._faults.clear("port_lost")
             return
@@ -340,7 +337,8 @@ class Loop:
             self.camera.step(obs, self.targets)
         self._buttons_step(frame)
         self.behave(frame)
-        self._cutoff_step()
+        if self._cutoff.stage:              # NONE (0) but while the cut-off holds
+            self._cutoff_step()
         leds = self._leds_step()
         if self.torque and not (self._mode is SAFE and self.config.safe_state == "torque_off"):
             goals, held = self.body.encode(self.targets)
@@ -411,68 +409,24 @@ class Loop:
                 self._faults.raise_("fall", f"fallen {self.fall.state}")
                 self.enter_safe(f"fall ({self.fall.state})")
                 self._recover()
-        self._battery_step(imu.battery_v if fresh else None)
+        if self._cutoff.read(imu.battery_v if fresh else None):
+            self._stop_walking("battery cut-off")
 
     # ---- the battery --------------------------------------------------------------------------
 
-    def _battery_step(self, reading: float | None) -> None:
-        """The low_voltage fault while the battery is low, and the cut-off: tripped, it stops
-        the walk and starts the sequence `_cutoff_step` carries on; cleared at resume_v."""
-        battery = self.battery
-        news = battery.step(reading, self.dt)
-        if battery.low and battery.volts is not None:   # (low only on a reading)
-            shown = round(battery.volts, 1)
-            if shown != self._low_shown:        # a new text only when the figure changes
-                self._low_shown = shown
-                self._faults.raise_("low_voltage", f"battery at {shown:.1f} V")
-        elif self._faults.bits & LOW_VOLTAGE:
-            self._low_shown = math.nan
-            self._faults.clear("low_voltage")
-        if news == TRIPPED:
-            c = self.config.battery
-            self._faults.raise_("battery_cutoff", f"battery at {battery.volts:.1f} V, under the "
-                        f"{c.cutoff_v:g} V cut-off for {c.cutoff_hold_s:g} s: the walk finishes "
-                        "its step, the robot crouches and its torque goes off; charge the "
-                        f"battery or plug in the supply (the cut-off clears at {c.resume_v:g} V)")
-            self._stop_walking("battery cut-off")
-            self._cutoff = _CUT_STOPPING
-            self._cutoff_deadline = self._clock() + self.config.shutdown_timeout_s
-        elif news == CLEARED:
-            self._faults.clear("battery_cutoff")
-            self._cutoff = _CUT_NONE
-            log.warning("battery at %.1f V: the cut-off is over; START or `mode idle` stands "
-                        "the robot up", battery.volts)
-
     def _cutoff_step(self) -> None:
-        """The battery cut-off's sequence, a step a cycle: the walk ramps down (the step ends,
-        the legs settle), then the crouch, then torque off; a fall or an estop meanwhile is
-        taken as it comes and the sequence goes on from there."""
-        if self._cutoff == _CUT_STOPPING:
-            if self._mode is not SAFE and (self._mode is STARTING or self.gait.stopped
-                                        or self._clock() > self._cutoff_deadline):
-                log.warning("battery cut-off: crouching, then torque off")
-                self._abort_motion("battery cut-off")
-                self._enter(SAFE)
-                self._posture = None
-                self.move_to(self.crouch(), max(self.config.safe_move_s, 1.0))
-            if self._mode is SAFE:
-                self._cutoff = _CUT_CROUCHING
-        elif self._cutoff == _CUT_CROUCHING and self._move is None:
-            if self.torque:
-                self._torque(False)
-                log.warning("battery cut-off: torque off")
-            self._cutoff = _CUT_OFF
-
-    def _no_walk_on_a_spent_battery(self) -> None:
-        """Refuse to walk (or to stand up out of the cut-off) on a battery under the cut-off."""
-        battery, c = self.battery, self.config.battery
-        if battery.cutoff:
-            raise CommandError(f"the battery cut-off holds (it tripped under {c.cutoff_v:g} V; "
-                               f"now {battery.volts:.1f} V): charge the battery or plug in the "
-                               f"supply; it clears at {c.resume_v:g} V")
-        if battery.below_cutoff:
-            raise CommandError(f"the battery reads {battery.volts:.1f} V, under the "
-                               f"{c.cutoff_v:g} V cut-off: charge it or plug in the supply")
+        """The battery cut-off's sequence, a step a cycle (darwind.loop.cutoff)."""
+        action = self._cutoff.next_step(self._mode, self.gait.stopped, self._move is not None,
+                                        self.torque)
+        if action == CROUCH:
+            log.warning("battery cut-off: crouching, then torque off")
+            self._abort_motion("battery cut-off")
+            self._enter(SAFE)
+            self._posture = None
+            self.move_to(self.crouch(), max(self.config.safe_move_s, 1.0))
+        elif action == TORQUE_OFF:
+            self._torque(False)
+            log.warning("battery cut-off: torque off")
 
     # ---- buttons and LEDs ----------------------------------------------------------------------
 
@@ -821,7 +775,7 @@ class Loop:
 
     def walk_start(self) -> Walking:
         """Start walking in walk/head_manual mode (idle switches to walk)."""
-        self._no_walk_on_a_spent_battery()
+        self._cutoff.refuse_walk()
         if self._mode in (SAFE, STARTING, MOTION):
             raise CommandError(f"cannot walk in mode {self._mode.value!r}: "
                                + ("wait until the robot stands (status: ready)" if
@@ -936,7 +890,7 @@ class Loop:
         if self._mode is SAFE:
             self._auto_getups = 0
             if self.battery.cutoff:
-                self._no_walk_on_a_spent_battery()
+                self._cutoff.refuse_walk()
             if self._faults.bits & FALL:
                 self._faults.clear("fall")
                 self.fall.reset()
@@ -994,7 +948,7 @@ class Loop:
             self._move = None
             return TorqueSet(False, SAFE)
         if self.battery.cutoff:
-            self._no_walk_on_a_spent_battery()
+            self._cutoff.refuse_walk()
         self.targets[:] = self.body.frame.measured
         self._torque(True)
         return TorqueSet(True, self._mode)
@@ -1031,7 +985,7 @@ class Loop:
         Refused while walking: the walk must have stopped (status: stopped)."""
         if self.stop_requested.is_set():
             raise CommandError("the daemon is stopping")
-        self._no_walk_on_a_spent_battery()
+        self._cutoff.refuse_walk()
         if self._mode in (SAFE, STARTING, MOTION, BALL_FOLLOW):
             raise CommandError(f"cannot play a motion in mode {self._mode.value!r}: " + {
                 "safe": "mode.set idle first to stand up (getup after a fall)",
@@ -1085,7 +1039,7 @@ class Loop:
                                "robot on its feet by hand, then mode.set idle")
         if self.stop_requested.is_set():
             raise CommandError("the daemon is stopping")
-        self._no_walk_on_a_spent_battery()
+        self._cutoff.refuse_walk()
         if self.player.getting_up:
             raise CommandError("already getting up")
         if self._mode is not SAFE:
