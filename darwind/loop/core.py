@@ -125,10 +125,10 @@ class Loop:
         self._clock, self._sleep = clock, sleep
         n = len(body.joints)
         self.targets = [0.0] * n
-        self._slot = {j.id: k for k, j in enumerate(body.joints)}
-        self._cpg_slots = tuple(self._slot.get(j.id, -1) for j in CPG_TARGET_JOINTS)
-        self._head_slots = (self._slot.get(BY_NAME["head_pan"].id, -1),
-                            self._slot.get(BY_NAME["head_tilt"].id, -1))
+        slot = {j.id: k for k, j in enumerate(body.joints)}
+        self._cpg_slots = tuple(slot.get(j.id, -1) for j in CPG_TARGET_JOINTS)
+        self._head_slots = (slot.get(BY_NAME["head_pan"].id, -1),
+                            slot.get(BY_NAME["head_tilt"].id, -1))
         self._rest = [POSTURES["crouch"][j.name] for j in body.joints]  # arms: walking angles
         self._posture: list[float] | None = None   # a fixed posture overriding the CPG
         self._move: Move | None = None
