@@ -28,7 +28,7 @@ from darwind.behaviour.fall import FallThresholds
 from darwind.behaviour.leds import PANEL_PATTERNS, LedConfig
 from darwind.cpg.params import preset_names
 from darwind.gait import ENGINES
-from darwind.loop import RECOVER, USER_MODES, LoopConfig
+from darwind.loop import RECOVER, USER_MODE_NAMES, LoopConfig
 from darwind.behaviour.head import HeadConfig
 from darwind.startup import ServoSetup
 from darwind.feet import FEET_SETTINGS
@@ -222,10 +222,10 @@ class ButtonsSection:
                                 "this long to count")
     long_press_s: float = setting(Number(float, 0.5, 10.0, "s"), "START held this long: the "
                                   "safe state, like estop")
-    modes: tuple = setting(Items(MenuEntry(USER_MODES), 1, len(PANEL_PATTERNS)), "what MODE "
-                           "cycles through, the first selected at start-up and after a stop; "
-                           "START starts or stops the one selected (motion:NAME: plays motion "
-                           "NAME once)")
+    modes: tuple = setting(Items(MenuEntry(USER_MODE_NAMES), 1, len(PANEL_PATTERNS)),
+                           "what MODE cycles through, the first selected at start-up and after "
+                           "a stop; START starts or stops the one selected (motion:NAME: plays "
+                           "motion NAME once)")
 
     def problems(self) -> list[tuple[tuple[str, ...], str]]:
         """Cross-key rules: a long press is longer than the debounce, each mode listed once."""

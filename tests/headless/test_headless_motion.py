@@ -57,7 +57,7 @@ def test_start_plays_the_selected_motion_and_start_again_stops_it_where_it_is(
     assert loop.mode == "idle"                                 # selecting plays nothing
     rig.press(BUTTON_START)
     assert loop.mode == "motion" and loop.player.playing == "wave"
-    assert loop.status()["buttons"]["selected"] == "motion:wave"
+    assert loop.status().selected == "motion:wave"
     rig.run(1.5)
     moving = loop.targets[ROLL]
     rig.run(0.1)
