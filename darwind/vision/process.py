@@ -127,9 +127,9 @@ class VisionProcess:
         if self._process is not None:
             self._process.join(timeout)
             if self._process.is_alive():
-                log.warning("vision process %s did not stop in %.1f s; terminating",
+                log.warning("vision process %s did not stop in %.1f s; killing it",
                             self._process.pid, timeout)
-                self._process.terminate()
+                self._process.kill()      # it ignores SIGTERM (see _child_main)
                 self._process.join(timeout)
         if self._conn is not None:
             self._conn.close()
@@ -181,7 +181,11 @@ def _child_main(spec: SourceSpec, thresholds: BallThresholds, controls: CameraCo
                 size: tuple[int, int], fps: float, retry_s: float, conn: Connection,
                 stop: Any, gaze: Any) -> None:
     """The vision process: open, read, detect, send; reopen after a failure; exit on stop."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the daemon's to handle; it stops us
+    # Ctrl-C, and a SIGTERM sent to the whole process group (`timeout`, a supervisor killing the
+    # group), are the daemon's to handle: it stops us through `stop` when its shutdown is done,
+    # rather than seeing its camera die under it and restarting vision in the middle of it.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
     # A child inherits the daemon's SCHED_FIFO (darwind.daemon.enable_realtime runs before vision
     # starts). Vision is best effort: at the loop's priority a slow frame could hold the loop's
     # core, so it goes back to normal time sharing (lowering a policy needs no privilege).
