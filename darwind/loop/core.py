@@ -122,6 +122,7 @@ class Loop:
         self.head_target = list(config.head.home_deg)
         self.stop_requested = threading.Event()
         self.ticker: Ticker | None = None
+        self._skipped_seen = 0              # the ticker's skipped deadlines the battery has seen
         self._clock, self._sleep = clock, sleep
         n = len(body.joints)
         self.targets = [0.0] * n
@@ -409,7 +410,11 @@ class Loop:
                 self._faults.raise_("fall", f"fallen {self.fall.state}")
                 self.enter_safe(f"fall ({self.fall.state})")
                 self._recover()
-        if self._cutoff.read(imu.battery_v if fresh else None):
+        # the battery's hold is time: a cycle after skipped deadlines (a busy host) counts them
+        ticker = self.ticker
+        skipped = ticker.skipped if ticker is not None else 0
+        cycles, self._skipped_seen = 1 + max(0, skipped - self._skipped_seen), skipped
+        if self._cutoff.read(imu.battery_v if fresh else None, cycles):
             self._stop_walking("battery cut-off")
 
     # ---- the battery --------------------------------------------------------------------------

@@ -41,11 +41,12 @@ class CutOff:
         self._deadline = 0.0          # the walk's ramp-down waited for until then
         self._low_shown = math.nan    # the voltage the low_voltage fault's text shows
 
-    def read(self, reading: float | None) -> bool:
-        """This cycle's battery reading (None: no fresh one): the low_voltage fault up or down,
-        the cut-off tripped (True: the loop stops the walk) or cleared (at resume_v)."""
+    def read(self, reading: float | None, cycles: int = 1) -> bool:
+        """This cycle's battery reading (None: no fresh one), `cycles` periods after the last
+        (more than 1 after skipped deadlines): the low_voltage fault up or down, the cut-off
+        tripped (True: the loop stops the walk) or cleared (at resume_v)."""
         battery = self.battery
-        news = battery.step(reading, self.dt)
+        news = battery.step(reading, self.dt * cycles)
         if battery.low and battery.volts is not None:   # (low only on a reading)
             shown = round(battery.volts, 1)
             if shown != self._low_shown:        # a new text only when the figure changes

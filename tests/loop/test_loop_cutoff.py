@@ -23,6 +23,19 @@ def tripped(now: list[float]) -> tuple[CutOff, Faults]:
     return cutoff, faults
 
 
+@pytest.mark.parametrize("cycles", [1, 2, 3])
+def test_the_hold_is_time_however_many_deadlines_the_loop_skipped(cycles: int) -> None:
+    # a busy host that makes the loop skip deadlines gives fewer cycles, not a longer hold
+    config = load_config().loop_config.battery
+    cutoff = CutOff(config, Faults(), DT, timeout_s=2.0, clock=lambda: 0.0)
+    reads = 1
+    while not cutoff.read(9.0, cycles):
+        reads += 1
+        assert reads * cycles * DT < config.cutoff_hold_s + 2.0
+    # (the first reading starts the smoothing at 9 V: the hold starts at once)
+    assert reads * cycles * DT == pytest.approx(config.cutoff_hold_s, abs=cycles * DT + 1e-9)
+
+
 def test_the_crouch_waits_for_the_walk_then_torque_goes_off_once_it_is_done() -> None:
     now = [100.0]
     cutoff, faults = tripped(now)
