@@ -4,7 +4,7 @@ Starts ``darwind sim-bus`` and ``darwind run --port <its pty> --record FILE`` as
 starts walking through the command socket once the robot stands, lets it walk for
 ``--seconds`` (60 by default), stops it with SIGTERM, and reports from the telemetry record of
 the walking window: period lateness p50/p99/max, overruns, the margin left in each cycle
-(from the bulk read's last reply byte to the next deadline, p1 and p50), the daemon's CPU time
+(from the end of the cycle's work to the next deadline, p1 and p50), the daemon's CPU time
 per cycle (thread CPU time of the loop, so waiting on the wire does not count), bytes on the
 wire per cycle against the protocol minimum for the register set, the replies lost, and the
 daemon's peak RSS. The simulated link has an FTDI latency timer (``--usb-latency-ms``, 1 by
@@ -244,7 +244,7 @@ def run(args: argparse.Namespace) -> Iterator[dict]:
            **common}
     yield {"figure": "loop_overruns", "value": int(after["overruns"] - before["overruns"]),
            "unit": "cycles", "target": 0, **common}
-    for pct in (1, 50):    # from the last reply byte to the next cycle's deadline
+    for pct in (1, 50):    # from the end of the cycle's work to the next cycle's deadline
         yield {"figure": f"loop_margin_ms_p{pct}",
                "value": round(float(np.percentile(margin, pct)), 3), "unit": "ms", **common}
     seen = names_of(int(np.bitwise_or.reduce(records["faults"])) if len(records) else 0,
