@@ -19,7 +19,7 @@ import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Callable, Iterator, Mapping
+from typing import TYPE_CHECKING, Any, Callable, Iterator, Mapping, Protocol
 
 from darwind.behaviour.buttons import EVENTS as BUTTON_EVENTS
 from darwind.control.jsonrpc import COMMAND_FAILED, INVALID_PARAMS, Param, RpcError
@@ -44,9 +44,19 @@ from darwind.zmp.walker import COMPASS_M_S_PER_DEG, TURN_DEG_S_PER_DEG
 
 if TYPE_CHECKING:
     from darwind.config import DaemonConfig
-    from darwind.daemon import Daemon
     from darwind.loop import Loop
     from darwind.robot.calibration import Calibration
+
+
+class Served(Protocol):
+    """What the command socket needs of the daemon it serves (darwind.daemon.Daemon): its loop,
+    its configuration and its run options (the socket's path, the calibration file). A protocol,
+    so that the control layer does not import the daemon that starts it."""
+
+    loop: Loop | None
+    config: DaemonConfig
+    args: Any
+
 
 # walk.set's protocol names for the CPG's parameters that the walk command both engines take
 # sets (darwind.gait: the loop hands compass and turn to the engine's set_walk); every other
@@ -155,7 +165,7 @@ def next_wake_of(loop: Loop) -> Callable[[float], float | None]:
     return next_wake
 
 
-def handlers_for(daemon: Daemon) -> dict[str, Callable[[dict[str, Any]], Any]]:
+def handlers_for(daemon: Served) -> dict[str, Callable[[dict[str, Any]], Any]]:
     """One handler per daemon method: each hands the loop a command (darwind.loop.commands)
     and returns its Pending, whose answer is the reply (darwind.control.replies).
 
@@ -281,7 +291,7 @@ def server_config(config: DaemonConfig, path: str) -> ServerConfig:
 
 
 @contextlib.contextmanager
-def start_control(daemon: Daemon) -> Iterator[ControlServer]:
+def start_control(daemon: Served) -> Iterator[ControlServer]:
     """The command socket for a daemon whose loop exists, stopped on exit."""
     loop = daemon.loop
     assert loop is not None

@@ -27,16 +27,10 @@ ROOTS = ("darwind", "protocol")
 
 Graph = dict[str, set[str]]
 
-# Edges that lie on an import cycle today, each with the import that makes it.
-KNOWN_MODULE_CYCLE_EDGES = {
-    ("darwind.control.service", "darwind.daemon"):
-        "the Daemon type: handlers_for(daemon) reads its loop and args",
-    ("darwind.daemon", "darwind.control.service"): "start_control(daemon)",
-}
-KNOWN_PACKAGE_CYCLE_EDGES = {
-    ("darwind.control", "darwind.daemon"): "control.service -> daemon",
-    ("darwind.daemon", "darwind.control"): "daemon -> control.service, control.server",
-}
+# Edges that lie on an import cycle today, each with the import that makes it: none. A new one
+# fails the test below; one that must stay for a while goes here with its reason.
+KNOWN_MODULE_CYCLE_EDGES: dict[tuple[str, str], str] = {}
+KNOWN_PACKAGE_CYCLE_EDGES: dict[tuple[str, str], str] = {}
 # darwind.cpg's modules that do I/O, and why they still may.
 KNOWN_IO_IN_CPG = {
     "darwind.cpg.trace": "the cpg-trace command (CSV and plots) inside darwind.cpg",
