@@ -28,7 +28,8 @@ from darwind.behaviour.fall import FallThresholds
 from darwind.behaviour.leds import PANEL_PATTERNS, LedConfig
 from darwind.cpg.params import preset_names
 from darwind.gait import ENGINES
-from darwind.loop import RECOVER, USER_MODE_NAMES, LoopConfig
+from darwind.loop import RECOVER, LoopConfig
+from darwind.modes import USER_MODE_NAMES
 from darwind.behaviour.head import HeadConfig
 from darwind.startup import ServoSetup
 from darwind.feet import FEET_SETTINGS

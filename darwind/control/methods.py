@@ -19,10 +19,11 @@ from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
 
 from darwind.control.jsonrpc import Example, Handler, Method, Param
+from darwind.modes import USER_MODE_NAMES
 
 PROTOCOL_VERSION = "1.0"
 
-MODES = ("idle", "walk", "ball_follow", "head_manual")
+MODES = USER_MODE_NAMES   # what mode.set takes (darwind.modes: light, no daemon loaded)
 WALK_COMMAND = ("compass", "turn", "lateral", "omega")  # walk.set params the protocol names
 HEAD_JOINTS = ("pan", "tilt")
 SERVER_METHODS = ("telemetry.subscribe", "telemetry.unsubscribe")

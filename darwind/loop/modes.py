@@ -1,4 +1,5 @@
-"""The loop's behaviour modes, and the one table that says which mode may follow which.
+"""The loop's behaviour modes (darwind.modes), and the one table that says which mode may
+follow which.
 
 Every mode change of the loop goes through `change`: a change the table does not list is a bug
 in the loop (a user's command that does not fit the mode is refused before it changes anything,
@@ -8,34 +9,18 @@ safe state may follow every mode: nothing stands between the robot and it.
 
 from __future__ import annotations
 
-from enum import StrEnum
 from typing import Mapping
 
-from darwind.telemetry.record import MODES as RECORD_MODES
-
-
-class Mode(StrEnum):
-    """What the robot is doing. The value is the name telemetry, status and the socket use."""
-
-    IDLE = "idle"                  # standing in the gait engine's stance
-    WALK = "walk"                  # walking to walk.set's command
-    BALL_FOLLOW = "ball_follow"    # the head tracks the ball, the walk follows the head
-    HEAD_MANUAL = "head_manual"    # head.set points the head
-    SAFE = "safe"                  # crouched or limp: fall, estop, torque off, cut-off, exit
-    STARTING = "starting"          # the slow move to the stance, then the mode asked for
-    MOTION = "motion"              # a keyframe motion or a get-up plays
-
+from darwind.modes import USER_MODE_NAMES, USER_MODES, Mode
 
 IDLE, WALK, BALL_FOLLOW, HEAD_MANUAL = Mode.IDLE, Mode.WALK, Mode.BALL_FOLLOW, Mode.HEAD_MANUAL
 SAFE, STARTING, MOTION = Mode.SAFE, Mode.STARTING, Mode.MOTION
 
-USER_MODES: tuple[Mode, ...] = (IDLE, WALK, BALL_FOLLOW, HEAD_MANUAL)   # what mode.set takes
-USER_MODE_NAMES: tuple[str, ...] = tuple(mode.value for mode in USER_MODES)   # as settings
-# Telemetry's mode field: the mode's place in the record's MODES (the capture format's codes).
-CODES: Mapping[Mode, int] = {mode: RECORD_MODES.index(mode.value) for mode in Mode}
-if set(RECORD_MODES) != {mode.value for mode in Mode}:   # pragma: no cover - a wrong edit
-    raise ImportError(f"telemetry's MODES {RECORD_MODES} and the loop's modes "
-                      f"{[m.value for m in Mode]} differ")
+__all__ = ["BALL_FOLLOW", "CODES", "HEAD_MANUAL", "IDLE", "MOTION", "SAFE", "STARTING",
+           "TRANSITIONS", "USER_MODES", "USER_MODE_NAMES", "WALK", "Mode", "ModeError", "change"]
+
+# Telemetry's mode field: the mode's place in darwind.modes (the capture format's codes).
+CODES: Mapping[Mode, int] = {mode: code for code, mode in enumerate(Mode)}
 
 _STANDING = frozenset(USER_MODES)
 # mode -> the modes that may follow it. A stand-up (STARTING) may follow every mode: a

@@ -56,6 +56,7 @@ import struct
 import numpy as np
 
 from darwind.cpg.core import MECHANISMS as CPG_MECHANISMS
+from darwind.modes import MODE_NAMES
 
 N_SERVOS = 20
 
@@ -95,7 +96,7 @@ FIELDS: tuple[tuple[str, str, int], ...] = (
     ("gait_us", "f4", 1),
 )
 
-MODES = ("idle", "walk", "ball_follow", "head_manual", "safe", "starting", "motion")
+MODES = MODE_NAMES   # a mode's code is its place (darwind.modes)
 
 # Phase-regulation events: bit = 2 * mechanism + leg (leg 0 = left, 1 = right), mechanisms as
 # darwind.cpg.core names them: a_adv early touchdown, a_del late touchdown, b_adv early unload,
