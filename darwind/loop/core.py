@@ -2,14 +2,15 @@
 
 Its small parts live beside it in this package: the modes and their transition table
 (darwind.loop.modes), the faults (faults), camera liveness (camera), the battery cut-off's
-sequence (cutoff), the telemetry record (record), the commands and their outcomes (commands),
-the configuration (config) and a timed move (moves). The Loop is the imperative shell around
-them and the pure parts of darwind.
+sequence (cutoff), the gait engines and their step (engines), ball following (follow), the
+buttons' presses as commands (panel), the telemetry record (record), the commands and their
+outcomes (commands), the configuration (config) and a timed move (moves). The Loop is the
+imperative shell around them and the pure parts of darwind.
 
 Why this file is longer than the house's ~500 lines: it is one class, whose state (mode,
 targets, the move or posture in force, the motion, the cut-off's sequence) every step of the
 cycle and every command reads and changes together. Splitting the class over files would only
-scatter that state; what holds no shared state has moved out into the parts above.
+scatter that state; what holds state of its own, or none, has moved out into the parts above.
 """
 
 from __future__ import annotations
@@ -22,16 +23,12 @@ import time
 from typing import Any, Callable, Mapping
 
 from darwind.behaviour.ball_follow import BallFollower
-from darwind.behaviour.buttons import (BEGIN, BUSY, EVENTS as BUTTON_EVENTS, MODE as MODE_PRESS,
-                                       STAND_UP, START_LONG, STOP, Buttons, ModeMenu,
-                                       menu_motion, start_action)
+from darwind.behaviour.buttons import EVENTS as BUTTON_EVENTS, Buttons, ModeMenu
 from darwind.behaviour.fall import NONE as NOT_FALLEN, FallDetector
-from darwind.behaviour.head import HeadTracker, clamp
+from darwind.behaviour.head import clamp
 from darwind.behaviour.leds import Leds, eye_state
 from darwind.bus import Bus, PortGone
-from darwind.cpg import Cpg
 from darwind.cpg.core import MECHANISMS
-from darwind.cpg.params import load_preset
 from darwind.gait import (ENGINE_TITLES, ENGINES, WALK_COMMAND, GaitEngine, set_walk_params,
                           walk_params)
 from darwind.loop.camera import CameraWatch
@@ -45,11 +42,14 @@ from darwind.loop.commands import (ApplyCalibration, CalibrationApplied, Command
                                    WalkStop)
 from darwind.loop.config import AUTO_GETUPS, ENGINE_MOVE_S, STANCE_AFTER_MOTION_S, LoopConfig
 from darwind.loop.cutoff import CROUCH, TORQUE_OFF, CutOff
+from darwind.loop.engines import Engines
 from darwind.loop.faults import (EYE_FAULTS, FALL, GETUP_BLOCKERS, STALE_DEVICE, WALK_BLOCKERS,
                                  Faults)
+from darwind.loop.follow import Following
 from darwind.loop.modes import (BALL_FOLLOW, CODES, IDLE, MOTION, SAFE, STARTING, USER_MODES,
                                 WALK, Mode, change)
 from darwind.loop.moves import Move
+from darwind.loop.panel import press
 from darwind.loop.record import NO_MOTION, RecordWriter
 from darwind.mailbox import Inbox, Latest
 from darwind.motion.getup import UPRIGHT
@@ -61,11 +61,9 @@ from darwind.robot.joints import BY_NAME, CPG_TARGET_JOINTS
 from darwind.robot.postures import POSTURES
 from darwind.startup import gains_frame
 from darwind.systemd_notify import Notifier
-from darwind.telemetry.record import EVENT_BITS
 from darwind.telemetry.ring import TelemetryRing
 from darwind.ticker import Ticker
 from darwind.vision.observation import Observation, Status
-from darwind.zmp import ZmpWalker
 from protocol import instructions
 from protocol.errors import StatusError
 from protocol.tables import cm730 as cm730_table
@@ -100,20 +98,14 @@ class Loop:
         self.notifier = notifier if notifier is not None else Notifier({})
         self.on_ready = on_ready
         self.dt = 1.0 / config.rate_hz
-        self.cpg = Cpg(load_preset(config.preset))
-        self.zmp = ZmpWalker(dt=self.dt)   # both built here: the walker's gains take ms
-        self.engines: dict[str, GaitEngine] = {"cpg": self.cpg, "zmp": self.zmp}
-        if config.engine not in self.engines:
-            raise ValueError(f"unknown gait engine {config.engine!r}; engines: "
-                             f"{', '.join(ENGINES)}")
-        self.gait: GaitEngine = self.engines[config.engine]
-        self._engine_code = ENGINES.index(config.engine)   # telemetry's engine field
+        self._engines = Engines(config.preset, config.engine, self.dt)
+        self.cpg, self.zmp = self._engines.cpg, self._engines.zmp
+        self.engines: Mapping[str, GaitEngine] = self._engines.by_name
         self.preset = config.preset
         self._contact_from(body.calibration)
         self.feet_changed()
         self.fall = FallDetector(config.fall)
-        self.head = HeadTracker(config.head)
-        self.follower = BallFollower(config.ball_follow)
+        self._following = Following(config.head, config.ball_follow)
         self._mode = STARTING               # read as `mode`; changed by _enter only
         self._mode_code = CODES[STARTING]   # telemetry's mode field
         self.ready = False
@@ -134,14 +126,9 @@ class Loop:
         self._posture: list[float] | None = None   # a fixed posture overriding the CPG
         self._move: Move | None = None
         self._record = RecordWriter(self.ring, self.dt)
-        self._events = 0
-        self._gait_cpu = 0.0
-        self._held: tuple[tuple[str, ...], bool, bool] = ((), False, False)  # ZMP: what it held
-        self._holding = False
         self._errors_seen: dict[int, int] = {}
         self._stale_seen: list[int] = []     # the silent devices the stale fault names
         self._after_start = IDLE            # the mode to take once standing
-        self._arrived = False               # ball following has the ball at the feet
         self._shutdown_deadline: float | None = None   # set by the shutdown's first cycle
         self._reported: tuple[Mode, int] | None = None  # (mode, faults) systemd was last told
         self._observation: Observation | None = None   # this cycle's new vision message
@@ -163,6 +150,16 @@ class Loop:
         self.battery = self._cutoff.battery
 
     # ---- the state others read ---------------------------------------------------------------
+
+    @property
+    def gait(self) -> GaitEngine:
+        """The gait engine in use: the CPG or the ZMP walker (set_engine switches)."""
+        return self._engines.current
+
+    @property
+    def follower(self) -> BallFollower:
+        """Ball following's follower (its `arrived`: the ball is at the feet)."""
+        return self._following.follower
 
     @property
     def mode(self) -> Mode:
@@ -349,14 +346,14 @@ class Loop:
             self.bus.send(goals if leds is None else goals + leds)
         elif leds is not None:
             self.bus.send(leds)
-        gait = self.gait
+        engines = self._engines
         self._record.write(
-            frame, self.ticker, self._mode_code, gait,
-            gait is self.cpg and bool(self.cpg.get("regulation")), self.targets, self.body.ids,
-            self.body.feet, self._faults.bits, self._events, self._engine_code, self._gait_cpu,
-            self.head_target, self.player.codes_now() if self._mode is MOTION else NO_MOTION,
-            self.buttons, self.leds, cpu0)
-        self._events = 0
+            frame, self.ticker, self._mode_code, engines.current, engines.regulating,
+            self.targets, self.body.ids, self.body.feet, self._faults.bits, engines.events,
+            engines.code, engines.cpu, self.head_target,
+            self.player.codes_now() if self._mode is MOTION else NO_MOTION, self.buttons,
+            self.leds, cpu0)
+        engines.cycle_done()
         self.report()
         self.notifier.keepalive(time.monotonic())
 
@@ -448,56 +445,19 @@ class Loop:
             self._on_button(event)
 
     def _on_button(self, event: int) -> None:
-        """MODE selects (or stops what runs), START starts or stops the selected mode, START
-        held is the safe state; what a button cannot do now is logged, as a command's refusal
-        would be answered."""
+        """A press does what its commands do (darwind.loop.panel); what a button cannot do
+        now is logged, as a command's refusal would be answered."""
         name = BUTTON_EVENTS[event]
+        player = self.player
         try:
-            if event == START_LONG:
-                self.estop(f"START held {self.config.buttons.long_press_s:g} s")
-            elif event == MODE_PRESS:
-                running = self.gait.walking or self._mode not in (IDLE, WALK, SAFE, STARTING)
-                if self.menu.on_mode(running):
-                    log.info("button %s: stopping %s; selected %s", name, self._mode,
-                             self.menu.selected)
-                    if self._mode is MOTION:   # a motion or get-up stops where it is
-                        self.stop_motion(brake=True)
-                    else:
-                        self.set_mode("idle")
-                else:
-                    log.info("button %s: selected %s", name, self.menu.selected)
-            else:
-                self._start_pressed()
+            taken = press(event, self.menu, self._mode, self.gait.walking,
+                          player.busy and not player.getting_up, self.config.buttons.long_press_s)
+            if taken.says:
+                log.info("button %s: %s", name, taken.says)
+            for command in taken.commands:
+                self.apply(command)
         except CommandError as exc:
             log.warning("button %s: %s", name, exc)
-
-    def _start_pressed(self) -> None:
-        selected = self.menu.selected
-        motion = menu_motion(selected)
-        action = start_action(selected, self._mode, self.gait.walking,
-                              self.player.busy and not self.player.getting_up)
-        if action == BUSY:
-            raise CommandError("the robot is still standing up; press again when it stands")
-        if action == STAND_UP:
-            log.info("button start: standing up")
-            self.set_mode("idle")
-        elif action == STOP:
-            log.info("button start: stopping %s", selected)
-            if motion is not None:          # where it is, as MODE stops it
-                self.stop_motion(brake=True)
-            else:
-                self.set_mode("idle")
-        else:
-            assert action == BEGIN
-            log.info("button start: %s", selected)
-            if motion is not None:
-                self.play_motion(motion)    # refused while walking, as motion.play is
-            elif selected == "walk":
-                self.walk_start()           # refused here, not after a mode change
-                if self._mode is not WALK:
-                    self.set_mode("walk")
-            else:
-                self.set_mode(selected)
 
     def _leds_step(self) -> bytes | None:
         """This cycle's LED values; the WRITE to the CM-730 that updates them, when they
@@ -570,7 +530,6 @@ class Loop:
         """This cycle's targets: a move, the safe state, a motion, a held posture, or the gait
         engine's step (with ball following's command first)."""
         dt = self.dt
-        self._gait_cpu = 0.0
         targets = self.targets
         if self._move is not None:
             done = self._move.step(dt, targets)
@@ -594,40 +553,13 @@ class Loop:
         if self._posture is not None:
             targets[:] = self._posture
             return
-        mode = self._mode
-        if mode == "ball_follow":
-            obs = self._observation
-            pan, tilt = self.head.step(obs, dt)
-            self.head_target[0], self.head_target[1] = pan, tilt
-            cmd = self.follower.step(obs, pan, tilt, dt)
-            if cmd.arrived is not self._arrived:     # a transition: rare, worth a line
-                self._arrived = cmd.arrived
-                log.info("ball following: %s", "the ball is at the feet; walk stopped"
-                         if cmd.arrived else "the ball moved away; following it")
-            gait = self.gait
-            gait.set_walk(round(cmd.a_compass, 3), round(cmd.a_turn, 3), 0.0)
-            # never restart a walk that SIGTERM's shutdown is ramping down
-            if (cmd.walk and not gait.walking and not self._faults.bits & WALK_BLOCKERS
-                    and not self.stop_requested.is_set() and not self.battery.below_cutoff):
-                gait.start()
-            elif not cmd.walk and gait.walking:
-                gait.stop()
-        cpu = time.thread_time()
-        if self.gait is self.cpg:
-            out = self.cpg.step(dt, frame.load(0), frame.load(1))
-            self._gait_cpu = time.thread_time() - cpu
-            events = 0
-            for ev in out.events:
-                events |= EVENT_BITS[f"{ev.mechanism}_{ev.leg}"]
-            self._events = events
-            targets_out = out.targets
-        else:
-            step = self.zmp.step(dt, frame.load(0), frame.load(1))
-            self._gait_cpu = time.thread_time() - cpu
-            if step.clamped or step.unreachable or step.step_held or self._holding:
-                self._zmp_held(step)
-            targets_out = step.targets
-        for slot, angle in zip(self._cpg_slots, targets_out):
+        if self._mode is BALL_FOLLOW:   # never restart a walk that SIGTERM ramps down
+            may_walk = not (self._faults.bits & WALK_BLOCKERS or self.stop_requested.is_set()
+                            or self.battery.below_cutoff)
+            self.head_target[0], self.head_target[1] = self._following.step(
+                self._observation, dt, self.gait, may_walk)
+        for slot, angle in zip(self._cpg_slots, self._engines.step(dt, frame.load(0),
+                                                                    frame.load(1))):
             if slot >= 0:
                 targets[slot] = angle
         pan_slot, tilt_slot = self._head_slots
@@ -707,21 +639,6 @@ class Loop:
         self._auto_getups += 1
         self._begin_getup()
 
-    def _zmp_held(self, out: Any) -> None:
-        """The ZMP walker held a target at a joint limit, a leg at its reach or a step at
-        max_step_* this cycle, or has stopped doing so: say it once per change (rare), keep it
-        for status. Nothing beyond a limit is sent: the walker holds the target at the limit."""
-        held = (out.clamped, out.unreachable, out.step_held)
-        if held == self._held:
-            return
-        self._held = held
-        clamped, unreachable, step_held = held
-        self._holding = bool(clamped or unreachable or step_held)
-        if self._holding:
-            log.warning("ZMP walker: %s", "; ".join(_held_text(*held)))
-        else:
-            log.info("ZMP walker: no target, leg or step held any more")
-
     def shutdown_step(self) -> bool:
         """SIGTERM: ramp the walk down, then crouch; True once the robot is safe. `run` calls it
         after each cycle once a stop is requested (as does whoever runs cycles by hand)."""
@@ -765,11 +682,11 @@ class Loop:
             mode=self._mode, ready=self.ready, walking=gait.walking, stopped=gait.stopped,
             engine=gait.name, preset=self.preset, torque=self.torque,
             phases=tuple(gait.phases), command=self.walk_params(),
-            held=_held_text(*self._held) if gait is self.zmp else [],
+            held=self._engines.held(),
             head=(self.head_target[0], self.head_target[1]),
             feet_n=(self.body.frame.load(0), self.body.frame.load(1)),
             feet_read=self.body.feet,
-            regulation=gait is self.cpg and bool(self.cpg.get("regulation")),
+            regulation=self._engines.regulating,
             feet_note=self.body.feet_note, faults=dict(self._faults.text),
             motion=self.player.status(), recover=self.config.recover,
             battery_volts=battery.volts, battery_low=battery.low, battery_cutoff=battery.cutoff,
@@ -857,14 +774,9 @@ class Loop:
         if self._mode is STARTING:
             raise CommandError("the robot is still standing up; switch engines when status "
                                "says ready")
-        new = self.engines[name]
-        new.reset()
-        self.gait = new
-        self._engine_code = ENGINES.index(name)
-        self._held, self._holding = ((), False, False), False
+        self._engines.switch(name)
         if self._mode is not SAFE and self._posture is None:
             self.move_to(self.stance(), ENGINE_MOVE_S)
-        log.info("gait engine: %s", ENGINE_TITLES[name])
         return EngineSet(name, self.walk_params())
 
     def gait_preset(self, name: str, values: Mapping[str, Any]) -> PresetApplied:
@@ -925,10 +837,7 @@ class Loop:
         if mode is IDLE:
             self.gait.stop()
         if mode is BALL_FOLLOW:
-            self.head = HeadTracker(self.config.head, pan_deg=self.head_target[0],
-                                    tilt_deg=self.head_target[1])
-            self.follower = BallFollower(self.config.ball_follow)
-            self._arrived = False
+            self._following.restart(self.head_target[0], self.head_target[1])
         if self._mode is BALL_FOLLOW and mode is not BALL_FOLLOW:
             compass, _, lateral = self.gait.walk_command()
             self.gait.set_walk(compass, 0.0, lateral)
@@ -1079,18 +988,6 @@ def _next_ticker(last: Ticker | None, period: float, clock: Callable[[], float],
         ticker.deadline = last.start + ticker.cycle * period
         ticker.overruns, ticker.skipped = last.overruns, last.skipped
     return ticker
-
-
-def _held_text(clamped: tuple[str, ...], unreachable: bool, step_held: bool) -> list[str]:
-    """What the ZMP walker held, in words for the log and status."""
-    out = []
-    if clamped:
-        out.append(f"{', '.join(clamped)} held at the joint limit")
-    if unreachable:
-        out.append("a foot beyond the leg's reach: the leg straightened towards it")
-    if step_held:
-        out.append("the command asks for longer steps than max_step_x/y/yaw allow: held to them")
-    return out
 
 
 # Each command's way into the loop (Loop.apply).
