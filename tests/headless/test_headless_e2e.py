@@ -140,6 +140,7 @@ def test_mode_cycles_start_walks_and_stops_a_long_start_is_safe_and_the_leds_fol
                     "leds": [PANEL_PATTERNS[0], 0, GREEN]}
 
 
+@pytest.mark.slow
 def test_the_battery_cutoff_stops_crouches_switches_torque_off_and_refuses_to_walk(
         tmp_path: Path) -> None:
     t = FIRST_PRESS_S
@@ -189,6 +190,7 @@ def test_the_battery_cutoff_stops_crouches_switches_torque_off_and_refuses_to_wa
 
 
 
+@pytest.mark.slow
 def test_start_plays_a_motion_from_the_menu_and_start_again_or_mode_stops_it(
         tmp_path: Path) -> None:
     (tmp_path / "wave.yaml").write_text(WAVE)

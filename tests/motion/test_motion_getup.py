@@ -29,6 +29,7 @@ def test_every_motion_the_choice_names_is_shipped():
 
 
 @pytest.mark.physics
+@pytest.mark.slow
 def test_experiment_getup_pushes_over_each_way_and_the_daemon_gets_the_robot_up(tmp_path):
     pytest.importorskip("mujoco")
     import csv

@@ -27,6 +27,7 @@ def _rows(path: str) -> list[dict[str, str]]:
         return list(csv.DictReader(f))
 
 
+@pytest.mark.slow
 def test_compare_walks_both_engines_and_writes_the_figures(tmp_path) -> None:
     lines = compare.run(PLAN, Options("table3", str(tmp_path)))
     for name in ("", "-joints", "-fsr", "-feet"):

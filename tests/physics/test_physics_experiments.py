@@ -3,7 +3,9 @@
 
 The grids here are a few short walks each (the --quick and full plans are the same code with
 more points): what is checked is the files' shape, not the gait, which belongs to the model and
-the regulation and is reported in docs/experiments.md.
+the regulation and is reported in docs/experiments.md. The walks are behind the slow marker
+(`pytest -m slow`, a CI command of its own); the default run renders one strip through the
+robot in the loop and checks the plans and the registry.
 """
 
 from __future__ import annotations
@@ -50,6 +52,7 @@ def test_every_experiment_is_registered():
                                  "render", "robot", "sensitivity", "getup", "compare-zmp"]
 
 
+@pytest.mark.slow
 def test_compass_walks_each_amplitude_with_regulation_off_and_on(tmp_path):
     lines = compass.run(compass.Plan((0.0, 8.0), 2.0), Options("table2", str(tmp_path)))
     rows = _check(tmp_path, "compass", WALK)
@@ -58,6 +61,7 @@ def test_compass_walks_each_amplitude_with_regulation_off_and_on(tmp_path):
     assert len(lines) == 5
 
 
+@pytest.mark.slow
 def test_turn_walks_each_turn_amplitude(tmp_path):
     turn.run(turn.Plan((0.0, 4.0), 2.0), Options("table2", str(tmp_path)))
     rows = _check(tmp_path, "turn", WALK)
@@ -65,6 +69,7 @@ def test_turn_walks_each_turn_amplitude(tmp_path):
     assert all(r["a_compass"] == "8.0" and r["regulation"] == "False" for r in rows)
 
 
+@pytest.mark.slow
 def test_slope_walks_each_angle_with_regulation_off_and_on(tmp_path):
     lines = slope.run(slope.Plan((-2.0, 2.0), 2.0), Options("table2", str(tmp_path)))
     rows = _check(tmp_path, "slope", ["slope_deg"] + WALK)
@@ -78,6 +83,7 @@ def test_slope_full_plan_spans_four_down_to_five_up():
     assert slope.FULL.seconds == 20.0 and 0.0 in slope.QUICK.angles_deg
 
 
+@pytest.mark.slow
 def test_regulation_range_scans_then_bisects(tmp_path):
     plan = regulation_range.Plan(top=4.0, step=4.0, bisections=1, seconds=2.0)
     lines = regulation_range.run(plan, Options("table2", str(tmp_path)))
@@ -88,6 +94,7 @@ def test_regulation_range_scans_then_bisects(tmp_path):
     assert lines[0].startswith("phase regulation off:")
 
 
+@pytest.mark.slow
 def test_push_tries_impulses_until_the_first_fall(tmp_path):
     plan = push.Plan((0.0, 0.5), push_at_s=0.5, seconds=1.0)   # the search, not the pushes
     push.run(plan, Options("table2", str(tmp_path)))
@@ -113,6 +120,7 @@ def test_push_hook_pushes_the_trunk_across_its_heading():
         rig.close()
 
 
+@pytest.mark.slow
 def test_ball_following_records_a_run_per_position(tmp_path):
     lines = ball.run(ball.Plan(("ahead",), 3.0), Options("table2", str(tmp_path), False))
     rows = _check(tmp_path, "ball", ["position", "ball_x", "ball_y", "reached", "reached_at_s",
@@ -125,6 +133,7 @@ def test_ball_following_records_a_run_per_position(tmp_path):
     assert "ball       ahead" in lines[0]
 
 
+@pytest.mark.slow
 def test_ball_following_reaches_the_ball_stops_there_and_sigterm_crouches_it_upright(tmp_path):
     """From 0.6 m ahead and 25 deg to the left: the daemon turns to the ball, walks to within
     0.2 m, decides it has arrived and stops the walk there; a SIGTERM then settles and crouches
@@ -149,6 +158,7 @@ def test_render_writes_one_strip(tmp_path):
     assert views.shape == (height, 2 * width, 3)
 
 
+@pytest.mark.slow
 def test_experiment_command_writes_into_the_output_directory(tmp_path, capsys):
     assert main(["experiment", "render", "--quick", "--preset", "table2", "--regulation", "off",
                  "-o", str(tmp_path)]) == 0
@@ -179,6 +189,7 @@ def _bench_physics() -> dict[str, dict]:
     return {f["figure"]: f for f in bench_physics.run(args)}
 
 
+@pytest.mark.slow
 def test_bench_physics_reports_real_time_factors():
     figures = _bench_physics()
     assert set(figures) == {"physics_rtf_daemon_in_loop",

@@ -63,6 +63,7 @@ def test_table2_with_regulation_walks_and_the_lift_off_hold_no_longer_stalls_it(
 @pytest.mark.xfail(strict=True, reason="does not reproduce in this body: 4 deg uphill, regulation "
                    "off falls at 1.75 s and on at 2.2 s; 5 deg downhill both fall sideways at "
                    "1.3 s; 3 deg downhill both walk (0.71 m off, 0.53 m on, in 12 s)")
+@pytest.mark.slow
 def test_regulation_walks_up_the_slope_the_real_robot_did_and_the_open_loop_gait_falls_on():
     """Section 5.3: the real robot walked up about 4 deg with phase regulation, not without."""
     off = _walk("table2", 4.0, regulation=False)        # 4 deg uphill
@@ -74,6 +75,7 @@ def test_regulation_walks_up_the_slope_the_real_robot_did_and_the_open_loop_gait
 @pytest.mark.xfail(strict=True, reason="does not reproduce in this body: without regulation "
                    "Table 2 walks A_compass 12, 14 and 16 (1.01, 1.19, 1.37 m in 12 s); with it "
                    "it walks 12 (0.75 m) and falls forward at 14 (4.6 s) and 16 (4.3 s)")
+@pytest.mark.slow
 def test_regulation_tolerates_a_compass_amplitude_the_open_loop_gait_falls_at():
     off = _walk("table2", regulation=False, A_compass=14.0)
     on = _walk("table2", A_compass=14.0)
@@ -86,7 +88,8 @@ def test_table1_walks_with_regulation():
     assert on.fell_at_s is None and on.forward_m > 0.15  # 0.34 m in 12 s
 
 
-@pytest.mark.parametrize("slope_deg", [4.0, pytest.param(-3.0, marks=pytest.mark.slow)])
+@pytest.mark.parametrize("slope_deg", [4.0, -3.0])
+@pytest.mark.slow
 def test_table1_walks_the_papers_simulated_slopes_only_with_regulation(slope_deg: float):
     """Fig. 19: the paper's simulation walked 4.5 deg up and 3.4 deg down with phase regulation
     and fell without it. Table 1 here: +4 deg falls at 3.0 s without it, -3 deg at 2.1 s; with

@@ -18,6 +18,7 @@ def _figures() -> dict[str, dict]:
     return {f["figure"]: f for f in bench_vision.run(args)}
 
 
+@pytest.mark.slow
 def test_loop_lateness_with_vision_off_and_on() -> None:
     figures = _figures()
     off = figures["loop_lateness_ms_p99_vision_off"]
