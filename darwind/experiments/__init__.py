@@ -30,6 +30,9 @@ with its own preset: what regenerates docs/.
 - compare-zmp: the CPG (Table 3, open loop) against the ZMP walker (daemon.yaml gait.engine
   zmp) on the same body: work, computation per cycle, steps, FSR, COM and COP paths (4.5,
   Figs. 14-16, Table 3).
+- touchdown: where the swing foot lands and which link puts it there: the CPG's rigid targets,
+  the servos' sag and lag (and a diagnostic body with stiffer servos), the contact test, the
+  regulation events (why regulated steps are short).
 """
 
 from __future__ import annotations
@@ -39,7 +42,7 @@ import logging
 import time
 
 from darwind.experiments import (ball, compare, compass, getup, push, regulation_range,
-                                 render, robot, sensitivity, slope, turn)
+                                 render, robot, sensitivity, slope, touchdown, turn)
 from darwind.experiments.harness import Experiment, Options
 
 ALL = "all"
@@ -47,7 +50,7 @@ ALL = "all"
 EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
     compass.EXPERIMENT, turn.EXPERIMENT, slope.EXPERIMENT, regulation_range.EXPERIMENT,
     ball.EXPERIMENT, push.EXPERIMENT, render.EXPERIMENT, robot.EXPERIMENT,
-    sensitivity.EXPERIMENT, getup.EXPERIMENT, compare.EXPERIMENT)}
+    sensitivity.EXPERIMENT, getup.EXPERIMENT, compare.EXPERIMENT, touchdown.EXPERIMENT)}
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
