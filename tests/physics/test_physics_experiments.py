@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import os
 
 import pytest
@@ -21,7 +22,8 @@ pytest.importorskip("mujoco")
 from darwind.bench import physics as bench_physics  # noqa: E402
 from darwind.cli import main  # noqa: E402
 from darwind.experiments import (EXPERIMENTS, ball, compass, push,  # noqa: E402
-                                     regulation_range, render, slope, turn)
+                                     regulation_range, render, slope, swing_measure, touchdown,
+                                     turn)
 from darwind.experiments.harness import Options  # noqa: E402
 from darwind.sim.camera import CAMERA_RATE  # noqa: E402
 
@@ -47,7 +49,21 @@ def _check(tmp_path, name: str, columns: list[str]) -> list[dict[str, str]]:
 
 def test_every_experiment_is_registered():
     assert list(EXPERIMENTS) == ["compass", "turn", "slope", "regulation-range", "ball", "push",
-                                 "render", "robot", "sensitivity", "getup", "compare-zmp"]
+                                 "render", "robot", "sensitivity", "getup", "compare-zmp",
+                                 "touchdown"]
+
+
+def test_touchdown_writes_each_condition_and_the_clearance_budget(tmp_path):
+    lines = touchdown.run(touchdown.Plan(("table1",), 6.0, 4.5, 10.0),
+                          Options("table1", str(tmp_path)))
+    rows = _check(tmp_path, "touchdown",
+                  [f.name for f in dataclasses.fields(touchdown.Landing)])
+    assert [(r["servos"], r["regulation"]) for r in rows] == [
+        (servos, reg) for servos in ("P 32", "10x stiffer") for reg in ("off", "on", "on at 4.5 s")]
+    header, budget = _csv(str(tmp_path / "experiment-touchdown-budget.csv"))
+    assert header == ["preset", "servos", "window", "group", "mm"]
+    assert len(budget) == 2 * 2 * (len(swing_measure.GROUPS) + 3)   # 2 bodies x 2 windows
+    assert lines[-1].startswith("wrote ")
 
 
 def test_compass_walks_each_amplitude_with_regulation_off_and_on(tmp_path):

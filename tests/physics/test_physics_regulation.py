@@ -5,8 +5,9 @@ without it and tolerates A_compass past 8. With darwind's contact test (darwind.
 a foot's share of both feet's load, loaded above 0.35 and unloaded below 0.15; the lift-off hold
 only while it bears above 0.9 of the weight; an early touchdown only after the foot was lifted)
 almost all of regulation's work is the early-touchdown advance (a_adv), which fires at every
-step here: the foot lands at phi ~ 0.4, well before pi/2. Like the paper's, the regulated walk
-is slower (its steps are shorter).
+step here, in the walk's steady state at phi ~ 0.04, the start of its window: the servos' sag
+barely lets the swing foot leave the floor (test_physics_touchdown.py takes the chain apart).
+Like the paper's, the regulated walk is slower (its steps are shorter).
 
 The tests run the daemon as shipped (physics_helpers.walk: its start-up, loop and foot
 decoders), 12 s once it has stood the robot up (darwind.experiments.rig), on the corrected body
