@@ -14,7 +14,8 @@ torque and gravity's; speed, step period and length over the same part of the wa
 clearance budget at mid-swing and in
 late swing: what each joint group's tracking error takes from the clearance the targets give
 (swing_measure.budget). Writes experiment-touchdown.csv, experiment-touchdown-budget.csv and
-experiment-touchdown.png (sole height vs phase).
+experiment-touchdown.png (sole height vs phase). It runs its own presets and conditions:
+--preset and --regulation do not apply.
 """
 
 from __future__ import annotations

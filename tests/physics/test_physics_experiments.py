@@ -186,7 +186,8 @@ def test_experiment_all_runs_each_as_published(tmp_path, monkeypatch):
                     ("render", "table2", None, out, True), ("robot", "table2", None, out, True),
                     ("sensitivity", "table1", None, out, True),
                     ("getup", "table2", None, out, True),
-                    ("compare-zmp", "table3", False, out, True)]
+                    ("compare-zmp", "table3", False, out, True),
+                    ("touchdown", "table1", None, out, True)]
     assert main(["experiment", "all", "--preset", "table2"]) == 2     # all takes its own
 
 
