@@ -55,6 +55,7 @@ def test_every_experiment_is_registered():
                                  "touchdown"]
 
 
+@pytest.mark.slow
 def test_touchdown_writes_each_condition_and_the_clearance_budget(tmp_path):
     lines = touchdown.run(touchdown.Plan(("table1",), 6.0, 4.5, 10.0),
                           Options("table1", str(tmp_path)))
