@@ -66,10 +66,11 @@ load_share_on = 0.35, load_share_off = 0.15
     6 ... 14); 0.5/0.2 fell on Table 2 at +2 deg and Table 1 at +2 deg and A_compass 4, 0.6/0.3
     on Table 2 at A_compass 12 and 14 and on Table 1 flat. After that change 0.35/0.15 still
     walks all but Table 2 uphill (+2, +3), Table 1 at +2 and -4; 0.25/0.10 falls on Table 2
-    flat and 0.5/0.2 at +1 deg (the start, the first 2 s, is now the fragile part). On Table 2
-    (flat) regulation now fires a_adv at every step: the foot lands at phi ~ 0.4, and the walk
-    is shorter-stepped (0.49 m in 15 s against 0.97 m open loop), as the paper's Fig. 18 found
-    its regulated walk slower.
+    flat and 0.5/0.2 at +1 deg (the start, the first 2 s, is now the fragile part). On the
+    physics body regulation fires a_adv at every step, early in its window (docs/experiments.md,
+    "touchdown": the P 32 servos' sag under a single-support load takes the swing foot's
+    clearance, so the foot is on the floor almost from lift-off; not these thresholds, which
+    only delay a detection), and the walk is shorter-stepped than open loop.
 bearing_share_on = 0.9, bearing_share_off = 0.85
     beta_i: the foot bears the body. The stance-to-swing hold (b_del, Fig. 17 C) acts while
     beta is 1: a foot is "still loaded at lift-off" only while it carries more than 0.9 of the
