@@ -308,8 +308,8 @@ class Daemon:
         # after a reconnect, the calibration in force (a calibration.reload's, perhaps)
         calibration = self.calibration if loop is None else loop.calibration
         body = BodyIO(calibration, JOINTS, feet=self.config.feet != "off")
-        _, measured = bring_up(bus, body, boot_wait_s=self.config.boot_wait_s,
-                               servos=self.config.servo_setup, feet=self.config.feet)
+        devices, measured = bring_up(bus, body, boot_wait_s=self.config.boot_wait_s,
+                                     servos=self.config.servo_setup, feet=self.config.feet)
         stay_safe = False
         if loop is None:
             loop = Loop(bus, body, self.config.loop_config, inbox=self.inbox, vision=self.vision,
@@ -319,6 +319,7 @@ class Daemon:
         else:  # after a reconnect: same loop state and subscribers, fresh body and bus
             stay_safe = loop.mode == "safe"
             loop.reattach(bus, body)
+        loop.devices = devices        # their firmware's gain addresses, for a motion's gains
         loop.begin(measured, stay_safe)
         loop.engage()                 # goal = where each servo is, then torque on
         return loop

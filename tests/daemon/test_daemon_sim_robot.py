@@ -153,3 +153,18 @@ def test_run_sim_stands_on_the_physics_body_and_its_camera_feeds_vision(tmp_path
         assert proc.stop() == 0, proc.tail()
     assert not os.path.exists(os.path.dirname(camera)), "the camera socket outlived the daemon"
     assert "Traceback" not in proc.log_text()
+
+
+def test_the_loop_gets_start_ups_devices_so_a_motions_gains_go_to_each_firmwares_addresses(
+        ) -> None:
+    # an MX-28 before firmware 30 keeps P at 26 where later ones keep D: a motion's gains
+    # written by the later layout would set that servo's D to the motion's P
+    run = _daemon("--port", "dxlsim://?power=on&firmware=3:29")
+    try:
+        loop = run.start_robot(run.open())
+        assert loop.devices[3].firmware == 29 and loop.devices[4].firmware >= 30
+        assert loop.devices[3].table["p_gain"].address == 26
+        assert loop.devices[4].table["p_gain"].address == 28
+    finally:
+        run.close_port()
+        run.close_sim()
