@@ -464,7 +464,7 @@ class Loop:
         changed (a dozen bytes, a few times a second at most, usually none)."""
         if not self.config.leds.enabled:
             return None
-        gait = self.gait
+        gait = self._engines.current   # every cycle: the part itself, not the property
         eye = eye_state(self._mode, gait.walking or not gait.stopped,
                         bool(self._faults.bits & EYE_FAULTS), self.battery.cutoff)
         obs = self._observation
